@@ -1,0 +1,145 @@
+"""Does DBC's latent space ignore the background? ``invariance_score`` of DBCSAC, SAC and reconstruction encoders.
+
+Each method trains on dm-control cheetah-run with natural-video backgrounds (the offline default: pans over
+photographs; training uses the first half of :data:`sb3_dbc.envs.distractors.DEFAULT_PHOTOS`), for the same
+agent-step budget and seeds (CPU-scale hyperparameters of ``pixel_sweep.py``). Each trained critic encoder is then
+scored by :func:`sb3_dbc.analysis.invariance_score` (mean L1 distance between latents of one state under different
+backgrounds / mean L1 distance between latents of different states under one background; 0 = the background is
+ignored) on backgrounds it never saw:
+
+- ``held-out video``: pans over the other half of the photographs;
+- ``ideal gas``: the simple distractor (moving discs), never seen in training;
+- ``train video`` (for reference): the training photographs.
+
+The paper's claim (Sections 1 and 6, Figure 6): DBC's encoder is the one that ignores task-irrelevant
+backgrounds, so its score should be clearly the lowest. The summary prints each method's mean +- standard error
+over seeds and its ratio to SAC's (the same encoder trained by the critic alone).
+
+Run: ``python benchmarks/invariance.py`` (3 seeds x 3 methods x 2500 agent steps at 32x32, action repeat 4: about
+15 min on an idle 2-core machine with 2 workers); ``--quick`` for a smoke run. Results land in
+``benchmarks/output/invariance/`` (one folder per run, ``summary.md``, ``summary.json``); a rerun reuses finished
+runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from pixel_sweep import METHOD_LABELS, RunSpec, add_common_arguments, mean_and_sem, run_sweep
+
+from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
+
+TRAIN_PHOTOS = list(DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2])
+HELD_OUT_PHOTOS = list(DEFAULT_PHOTOS[len(DEFAULT_PHOTOS) // 2 :])
+DOMAIN, TASK, ACTION_REPEAT = "cheetah", "run", 4
+N_STATES, N_BACKGROUNDS = 64, 6
+
+
+def score_backgrounds(model: Any, spec: RunSpec) -> dict[str, Any]:
+    """Invariance scores of the model's critic encoder under the three background settings (run in the worker)."""
+    from sb3_dbc import make_dmc_env
+    from sb3_dbc.analysis import invariance_score
+
+    base = {key: value for key, value in spec.env_kwargs.items() if key not in ("distractor", "distractor_kwargs")}
+    settings = {
+        "held-out video": {"distractor": "video", "distractor_kwargs": {"photos": HELD_OUT_PHOTOS}},
+        "ideal gas": {"distractor": "ideal_gas"},
+        "train video": {"distractor": "video", "distractor_kwargs": {"photos": TRAIN_PHOTOS}},
+    }
+    scores = {}
+    for name, distractor in settings.items():
+        env = make_dmc_env(DOMAIN, TASK, seed=spec.seed + 3000, **base, **distractor)
+        result = invariance_score(model, env, n_states=N_STATES, n_backgrounds=N_BACKGROUNDS, seed=spec.seed)
+        env.close()
+        scores[name] = {key: result[key] for key in ("score", "same_state_distance", "different_state_distance")}
+    return scores
+
+
+def make_specs(args: argparse.Namespace) -> list[RunSpec]:
+    env_kwargs = {
+        "image_size": args.image_size,
+        "action_repeat": ACTION_REPEAT,
+        "render_quality": "fast",
+        "distractor": "video",
+        "distractor_kwargs": {"photos": TRAIN_PHOTOS},
+    }
+    return [
+        RunSpec(
+            method=method,
+            domain=DOMAIN,
+            task=TASK,
+            seed=seed,
+            steps=args.steps,
+            folder=str(Path(args.output) / f"{method}_seed{seed}"),
+            env_kwargs=env_kwargs,
+            final_episodes=args.final_episodes,
+            analysis="score_backgrounds",
+            analysis_module="invariance",
+        )
+        for seed in args.seeds
+        for method in args.methods
+    ]
+
+
+def report(result: dict[str, Any]) -> str:
+    spec, scores = result["spec"], result["analysis"]
+    text = ", ".join(f"{name} {values['score']:.3f}" for name, values in scores.items())
+    return f"{spec['method']:>14} seed {spec['seed']}: invariance {text}; return {result['final_return']:.1f}"
+
+
+def summarize(results: list[dict[str, Any]], args: argparse.Namespace, wall_minutes: float) -> str:
+    settings = list(results[0]["analysis"])
+    lines = [
+        f"cheetah-run, natural video (offline photo pans) in training, {args.image_size}x{args.image_size}, action "
+        f"repeat {ACTION_REPEAT}, {args.steps} agent steps ({args.steps * ACTION_REPEAT} env steps), seeds {args.seeds}; "
+        f"score = same-state / different-state latent L1 distance ({N_STATES} states x {N_BACKGROUNDS} backgrounds), "
+        f"lower = more invariant. Sweep wall time {wall_minutes:.1f} min.",
+        "",
+        "| method | " + " | ".join(f"score, {name}" for name in settings) + " | final return |",
+        "|---" * (len(settings) + 2) + "|",
+    ]
+    summary: dict[str, Any] = {}
+    for method in args.methods:
+        runs = [result for result in results if result["spec"]["method"] == method]
+        row = {name: mean_and_sem([run["analysis"][name]["score"] for run in runs]) for name in settings}
+        row["final return"] = mean_and_sem([run["final_return"] for run in runs])
+        summary[method] = row
+        cells = [f"{mean:.3f} ± {sem:.3f}" for mean, sem in (row[name] for name in settings)]
+        lines.append(
+            f"| {METHOD_LABELS[method]} | " + " | ".join(cells) + f" | {row['final return'][0]:.1f} ± {row['final return'][1]:.1f} |"
+        )
+    if "sac" in summary:
+        lines += ["", "Ratio of mean score to SAC (same encoder), per setting (< 1: more invariant than SAC):"]
+        for method in args.methods:
+            if method != "sac":
+                ratios = ", ".join(f"{name} {summary[method][name][0] / summary['sac'][name][0]:.2f}" for name in settings)
+                lines.append(f"- {METHOD_LABELS[method]}: {ratios}")
+        lowest = {name: min(summary, key=lambda method: summary[method][name][0]) for name in settings}
+        lines += ["", "Lowest score: " + ", ".join(f"{name}: {METHOD_LABELS[method]}" for name, method in lowest.items())]
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_common_arguments(parser, steps=2500, output="benchmarks/output/invariance")
+    parser.add_argument("--final-episodes", type=int, default=5, help="episodes of the final evaluation")
+    args = parser.parse_args()
+    if args.quick:
+        args.seeds, args.steps, args.final_episodes = args.seeds[:1], 600, 1
+        args.output = str(Path(args.output) / "quick")
+    import time
+
+    start = time.perf_counter()
+    results = run_sweep(make_specs(args), args.workers, report)
+    text = summarize(results, args, (time.perf_counter() - start) / 60)
+    print(text)
+    output = Path(args.output)
+    (output / "summary.md").write_text(text + "\n")
+    (output / "summary.json").write_text(json.dumps({"args": vars(args), "results": results}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,216 @@
+"""Shared machinery of the CPU-scale pixel experiments (``invariance.py``, ``distractor_control.py``).
+
+A sweep is a list of :class:`RunSpec`; :func:`run_sweep` trains them in worker processes (one torch thread each, so
+two workers fill a 2-core machine), writes each run's ``result.json`` (and SB3's ``evaluations.npz``) into its own
+folder, and skips runs whose ``result.json`` already exists, so an interrupted sweep resumes where it stopped.
+
+Every method is DBCSAC's agent (same encoder, MLPs, batch, optimisers, update schedule); only the auxiliary
+objective differs:
+
+- ``dbcsac``: :class:`sb3_dbc.DBCSAC` (bisimulation loss, transition and reward models);
+- ``sac``: :class:`sb3_dbc.EncoderSAC` (the paper's "SAC" baseline: the critic alone trains the encoder);
+- ``reconstruction``: :class:`sb3_dbc.ReconstructionSAC` (the paper's autoencoder baseline).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+METHOD_CLASSES = {"dbcsac": "DBCSAC", "sac": "EncoderSAC", "reconstruction": "ReconstructionSAC"}
+METHOD_LABELS = {"dbcsac": "DBCSAC", "sac": "SAC (same encoder)", "reconstruction": "reconstruction"}
+
+#: CPU-scale hyperparameters shared by every method: the authors' values except the batch (128 -> 64), the MLP
+#: widths (1024 -> 256), the warm-up (1000 -> 500 steps) and the replay capacity (the whole run).
+CPU_MODEL_KWARGS: dict[str, Any] = {
+    "batch_size": 64,
+    "learning_starts": 500,
+    "policy_kwargs": {"net_arch": [256, 256], "features_extractor_kwargs": {"features_dim": 50}},
+}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """
+    One training run.
+
+    :param method: a key of :data:`METHOD_CLASSES`.
+    :param domain: dm-control domain.
+    :param task: dm-control task.
+    :param seed: seeds the model, the training env (``seed``) and the evaluation envs (``seed + 1000`` and up).
+    :param steps: agent steps of training.
+    :param folder: the run's output folder.
+    :param env_kwargs: :func:`sb3_dbc.make_dmc_env` arguments of the training env (distractor included).
+    :param eval_env_kwargs: merged over ``env_kwargs`` for the evaluation envs.
+    :param model_kwargs: constructor arguments of the method (over :data:`CPU_MODEL_KWARGS`).
+    :param eval_freq: agent steps between evaluations of the learning curve (0: none).
+    :param eval_episodes: episodes per learning-curve evaluation.
+    :param final_episodes: episodes of the final evaluation (deterministic policy, fresh env).
+    :param analysis: name of a function of the calling script's module run on the trained model (or ``""``); it
+        receives ``(model, spec)`` and returns a dict stored under ``"analysis"``.
+    """
+
+    method: str
+    domain: str
+    task: str
+    seed: int
+    steps: int
+    folder: str
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_env_kwargs: dict[str, Any] = field(default_factory=dict)
+    model_kwargs: dict[str, Any] = field(default_factory=dict)
+    eval_freq: int = 0
+    eval_episodes: int = 5
+    final_episodes: int = 10
+    analysis: str = ""
+    analysis_module: str = ""
+
+    def __post_init__(self) -> None:
+        if self.method not in METHOD_CLASSES:
+            raise ValueError(f"Unknown method {self.method!r}; accepted: {', '.join(METHOD_CLASSES)}")
+        if self.steps < 1:
+            raise ValueError(f"steps must be >= 1, got {self.steps}")
+
+    @property
+    def name(self) -> str:
+        return Path(self.folder).name
+
+
+def _limit_threads() -> None:
+    # One thread per worker: two workers on two cores beat two workers fighting over four threads.
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import cv2
+    import torch as th
+
+    th.set_num_threads(1)
+    cv2.setNumThreads(1)
+
+
+def make_model(spec: RunSpec, env: Any) -> Any:
+    import sb3_dbc
+
+    kwargs = {**CPU_MODEL_KWARGS, **spec.model_kwargs}
+    kwargs.setdefault("buffer_size", spec.steps)
+    algo_class = getattr(sb3_dbc, METHOD_CLASSES[spec.method])
+    return algo_class("CnnPolicy", env, seed=spec.seed, verbose=0, **kwargs)
+
+
+def train_run(spec: RunSpec) -> dict[str, Any]:
+    """Train one run, evaluate it and write ``<folder>/result.json``; return the result."""
+    _limit_threads()
+    import importlib
+
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+
+    from sb3_dbc import make_dmc_env
+
+    folder = Path(spec.folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    eval_kwargs = {**spec.env_kwargs, **spec.eval_env_kwargs}
+    env = make_dmc_env(spec.domain, spec.task, seed=spec.seed, **spec.env_kwargs)
+    model = make_model(spec, env)
+    callback = None
+    if spec.eval_freq > 0:
+        eval_env = Monitor(make_dmc_env(spec.domain, spec.task, seed=spec.seed + 1000, **eval_kwargs))
+        callback = EvalCallback(
+            eval_env,
+            eval_freq=spec.eval_freq,
+            n_eval_episodes=spec.eval_episodes,
+            log_path=str(folder),
+            deterministic=True,
+            verbose=0,
+        )
+    start = time.perf_counter()
+    model.learn(total_timesteps=spec.steps, callback=callback)
+    train_seconds = time.perf_counter() - start
+    final_env = Monitor(make_dmc_env(spec.domain, spec.task, seed=spec.seed + 2000, **eval_kwargs))
+    returns, _ = evaluate_policy(
+        model, final_env, n_eval_episodes=spec.final_episodes, deterministic=True, return_episode_rewards=True
+    )
+    result: dict[str, Any] = {
+        "spec": asdict(spec),
+        "final_return": float(statistics.mean(returns)),
+        "final_returns": [float(value) for value in returns],
+        "train_seconds": train_seconds,
+        "env_steps": spec.steps * int(spec.env_kwargs.get("action_repeat", 2)),
+    }
+    if spec.analysis:
+        analyse: Callable[[Any, RunSpec], dict[str, Any]] = getattr(importlib.import_module(spec.analysis_module), spec.analysis)
+        result["analysis"] = analyse(model, spec)
+    result["seconds"] = time.perf_counter() - start
+    model.save(folder / "model.zip")
+    (folder / "result.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def load_result(spec: RunSpec) -> dict[str, Any] | None:
+    path = Path(spec.folder) / "result.json"
+    if not path.is_file():
+        return None
+    result = json.loads(path.read_text())
+    if result["spec"] != json.loads(json.dumps(asdict(spec))):
+        raise ValueError(
+            f"{path} was written by a run with other settings; delete it (or use another --output) to rerun: "
+            f"stored {result['spec']}, asked {asdict(spec)}"
+        )
+    return result
+
+
+def run_sweep(specs: Sequence[RunSpec], workers: int, report: Callable[[dict[str, Any]], str]) -> list[dict[str, Any]]:
+    """
+    Train every spec that has no result yet, ``workers`` at a time, printing ``report(result)`` as runs finish.
+
+    :return: the results in the order of ``specs``.
+    """
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    results: dict[str, dict[str, Any]] = {}
+    todo = []
+    for spec in specs:
+        stored = load_result(spec)
+        if stored is None:
+            todo.append(spec)
+        else:
+            results[spec.folder] = stored
+            print(f"[stored] {report(stored)}", flush=True)
+    start = time.perf_counter()
+    if todo:
+        print(f"{len(todo)} runs to train ({len(results)} stored), {workers} workers", flush=True)
+        # spawn: each worker gets its own fresh MuJoCo/EGL and torch state (fork would copy the parent's).
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = {pool.submit(train_run, spec): spec for spec in todo}
+            for future in as_completed(futures):
+                result = future.result()
+                results[futures[future].folder] = result
+                elapsed = (time.perf_counter() - start) / 60
+                print(f"[{elapsed:5.1f} min] {report(result)} ({result['seconds'] / 60:.1f} min)", flush=True)
+    print(f"sweep wall time: {(time.perf_counter() - start) / 60:.1f} min for {len(todo)} new runs", flush=True)
+    return [results[spec.folder] for spec in specs]
+
+
+def mean_and_sem(values: Sequence[float]) -> tuple[float, float]:
+    mean = statistics.mean(values)
+    sem = statistics.stdev(values) / len(values) ** 0.5 if len(values) > 1 else 0.0
+    return mean, sem
+
+
+def add_common_arguments(parser: Any, steps: int, output: str) -> None:
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--methods", nargs="+", default=list(METHOD_CLASSES), choices=list(METHOD_CLASSES))
+    parser.add_argument("--steps", type=int, default=steps, help=f"agent steps per run (default {steps})")
+    parser.add_argument("--image-size", type=int, default=32)
+    parser.add_argument("--workers", type=int, default=2, help="runs trained at once (one torch thread each)")
+    parser.add_argument("--output", default=output, help=f"run folders and summary (default {output}); reruns resume")
+    parser.add_argument("--quick", action="store_true", help="smoke run: one seed, a few hundred steps")
