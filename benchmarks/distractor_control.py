@@ -126,7 +126,9 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace, wall_minu
         for distractor in args.settings:
             sac = table[distractor]["sac"][0]
             ratios = ", ".join(
-                f"{METHOD_LABELS[method]} {table[distractor][method][0] / sac:.2f}" if sac > 0 else f"{METHOD_LABELS[method]} n/a"
+                f"{METHOD_LABELS[method]} {table[distractor][method][0] / sac:.2f}"
+                if sac > 0
+                else f"{METHOD_LABELS[method]} n/a"
                 for method in args.methods
                 if method != "sac"
             )

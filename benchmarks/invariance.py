@@ -109,7 +109,9 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace, wall_minu
         summary[method] = row
         cells = [f"{mean:.3f} ± {sem:.3f}" for mean, sem in (row[name] for name in settings)]
         lines.append(
-            f"| {METHOD_LABELS[method]} | " + " | ".join(cells) + f" | {row['final return'][0]:.1f} ± {row['final return'][1]:.1f} |"
+            f"| {METHOD_LABELS[method]} | "
+            + " | ".join(cells)
+            + f" | {row['final return'][0]:.1f} ± {row['final return'][1]:.1f} |"
         )
     if "sac" in summary:
         lines += ["", "Ratio of mean score to SAC (same encoder), per setting (< 1: more invariant than SAC):"]

@@ -146,7 +146,9 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
         "env_steps": spec.steps * int(spec.env_kwargs.get("action_repeat", 2)),
     }
     if spec.analysis:
-        analyse: Callable[[Any, RunSpec], dict[str, Any]] = getattr(importlib.import_module(spec.analysis_module), spec.analysis)
+        analyse: Callable[[Any, RunSpec], dict[str, Any]] = getattr(
+            importlib.import_module(spec.analysis_module), spec.analysis
+        )
         result["analysis"] = analyse(model, spec)
     result["seconds"] = time.perf_counter() - start
     model.save(folder / "model.zip")
