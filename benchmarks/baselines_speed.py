@@ -16,7 +16,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import configure
 from update_speed import ShapesOnlyEnv, fill_buffer, print_timings, time_train_steps
 
-from sb3_dbc import DBCSAC, BisimVariantSAC, CastroBisimSAC, ContrastiveSAC, DeepMDPSAC, EncoderSAC, ReconstructionSAC
+from sb3_dbc import DBCSAC, CastroBisimSAC, ContrastiveSAC, DeepMDPSAC, EncoderSAC, ReconstructionSAC
 
 
 def main() -> None:
@@ -55,7 +55,7 @@ def main() -> None:
         "DeepMDPSAC": DeepMDPSAC("CnnPolicy", env, **common),
         "CastroBisimSAC (all pairs)": CastroBisimSAC("CnnPolicy", env, **common),
         "CastroBisimSAC (permutation)": CastroBisimSAC("CnnPolicy", env, psi_pairs="permutation", **common),
-        "BisimVariantSAC mico": BisimVariantSAC("CnnPolicy", env, bisim_distance="mico", **common),
+        "DBCSAC mico": DBCSAC("CnnPolicy", env, bisim_distance="mico", **common),
     }
     for model in contenders.values():
         fill_buffer(model.replay_buffer, args.transitions, np.random.default_rng(0))  # the same batches for all

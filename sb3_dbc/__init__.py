@@ -14,8 +14,8 @@ from sb3_dbc.analysis import (  # noqa: E402
     latent_tsne,
     transfer_encoder,
 )
+from sb3_dbc.baselines import BisimVariantSAC as BisimVariantSAC  # noqa: E402  (removed; raises, naming DBCSAC's options)
 from sb3_dbc.baselines import (  # noqa: E402
-    BisimVariantSAC,
     CastroBisimSAC,
     ContrastiveSAC,
     DeepMDPSAC,
@@ -30,7 +30,6 @@ from sb3_dbc.version import __version__  # noqa: E402
 
 __all__ = [
     "DBCSAC",
-    "BisimVariantSAC",
     "CastroBisimSAC",
     "ContrastiveSAC",
     "DBCEncoder",

@@ -14,24 +14,26 @@ its own auxiliary objective (a module of :mod:`sb3_dbc.objectives`).
 
 Every class is a thin :class:`~sb3_dbc.DBCSAC` subclass: it only overrides ``_aux_objective_spec()``. Its own
 arguments are keyword-only; every other argument is DBCSAC's (same meaning, same defaults), except the DBC
-arguments a method has no use for (``bisim_coef``, ``bisim_distance``, and ``transition_model`` /
-``ensemble_size`` outside DeepMDP; also the encoder/dynamics optimizer settings for ``EncoderSAC``, which has
-neither an auxiliary gradient nor auxiliary parameters), which raise a ``TypeError`` instead of being ignored.
+arguments a method has no use for (the bisimulation ones: ``bisim_coef``, ``bisim_distance``, ``mico_beta``,
+``simsr_reward_scale``, ``latent_max_norm``, ``intrinsic_reward_coef``; ``transition_model`` / ``ensemble_size``
+outside DeepMDP; also the encoder/dynamics optimizer settings for ``EncoderSAC``, which has neither an auxiliary
+gradient nor auxiliary parameters), which raise a ``TypeError`` instead of being ignored.
 The objective's parameters are trained by DBCSAC's "dynamics" optimizer (``dynamics_lr``, ``dynamics_betas``,
 ``dynamics_weight_decay``: the reconstruction decoder's weight decay is ``dynamics_weight_decay``, 1e-7 by
 default, the paper's decoder weight decay); its loss's gradient on the latent is stepped by the encoder optimizer.
 Saving and loading work as for DBCSAC (the objective is part of the policy's state dict).
+
+The later bisimulation variants (MICo, SimSR, the robust-DBC guards) are options of :class:`~sb3_dbc.DBCSAC`
+itself (``bisim_distance``, ``mico_beta``, ``simsr_reward_scale``, ``latent_max_norm``, ``intrinsic_reward_coef``).
 """
 
 import inspect
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, NoReturn, TypeVar
 
-import torch as th
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
 from sb3_dbc.dbc import DBCSAC
 from sb3_dbc.dbc.policies import DBCPolicy
-from sb3_dbc.losses import BISIM_DISTANCES
 from sb3_dbc.objectives import (
     CastroBisimObjective,
     ContrastiveObjective,
@@ -42,12 +44,18 @@ from sb3_dbc.objectives import (
 from sb3_dbc.objectives.castro import CASTRO_PAIRS
 from sb3_dbc.objectives.contrastive import CONTRASTIVE_KEYS
 from sb3_dbc.objectives.deepmdp import REWARD_INPUTS
-from sb3_dbc.objectives.variants import BisimulationVariantObjective, check_variant_arguments
 
 SelfObjectiveSAC = TypeVar("SelfObjectiveSAC", bound="ObjectiveSAC")
 
-#: DBCSAC arguments that only the bisimulation objective reads.
-_BISIM_ONLY = ("bisim_coef", "bisim_distance")
+#: DBCSAC arguments that only the bisimulation objective (and its variants) reads.
+_BISIM_ONLY = (
+    "bisim_coef",
+    "bisim_distance",
+    "mico_beta",
+    "simsr_reward_scale",
+    "latent_max_norm",
+    "intrinsic_reward_coef",
+)
 _DYNAMICS_MODEL = ("transition_model", "ensemble_size")
 _AUX_OPTIMIZERS = ("encoder_lr", "encoder_betas", "dynamics_lr", "dynamics_betas", "dynamics_weight_decay")
 
@@ -65,10 +73,9 @@ def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
 class ObjectiveSAC(DBCSAC):
     """Base of the comparison methods: DBCSAC whose auxiliary objective is chosen by the subclass.
 
-    Adds to DBCSAC: arguments a subclass does not use are refused (``unused_arguments``); a loss that carries no
-    gradient (no auxiliary objective) skips the auxiliary backward pass and optimizer steps; an objective with an
-    ``update_targets()`` method (its own target networks) is called whenever DBCSAC updates its targets; the
-    tensorboard run is named after the class.
+    Adds to DBCSAC: arguments a subclass does not use are refused (``unused_arguments``); the tensorboard run is
+    named after the class. (DBCSAC itself skips the auxiliary step of a loss without gradient and calls the
+    objective's ``update_targets()`` with its own target updates.)
 
     :param policy: ``"CnnPolicy"``, ``"MlpPolicy"`` or a :class:`~sb3_dbc.dbc.DBCPolicy` class
     :param env: the environment (Box actions)
@@ -96,25 +103,6 @@ class ObjectiveSAC(DBCSAC):
             for name, parameter in inspect.signature(cls.__init__).parameters.items()
             if parameter.kind is inspect.Parameter.KEYWORD_ONLY
         ]
-
-    def _critic_and_encoder_steps(self, critic_loss: th.Tensor, aux_loss: th.Tensor) -> None:
-        if not aux_loss.requires_grad:
-            # A constant auxiliary loss has no gradient: only the critic (Q heads and encoder) learns.
-            self._step(critic_loss, [self.critic.optimizer])
-            return
-        super()._critic_and_encoder_steps(critic_loss, aux_loss)
-
-    @staticmethod
-    def _step(loss: th.Tensor, optimizers: list[th.optim.Optimizer | None]) -> None:
-        if not loss.requires_grad:
-            return  # a constant loss (no auxiliary objective, update_order="sequential"): nothing to step
-        DBCSAC._step(loss, optimizers)
-
-    def _update_targets(self) -> None:
-        super()._update_targets()
-        update_targets = getattr(self.policy.aux_objective, "update_targets", None)
-        if update_targets is not None:
-            update_targets()
 
     def learn(
         self: SelfObjectiveSAC,
@@ -272,8 +260,8 @@ class DeepMDPSAC(ObjectiveSAC):
     :param env: the environment
     :param args: DBCSAC's positional arguments after ``env``
     :param reward_input: ``"latent_action"`` (DeepMDP) or ``"next_latent"`` (DBC's reward decoder)
-    :param kwargs: DBCSAC's keyword arguments (``transition_model``, ``ensemble_size`` included), except
-        ``bisim_coef`` and ``bisim_distance``
+    :param kwargs: DBCSAC's keyword arguments (``transition_model``, ``ensemble_size`` included), except the
+        bisimulation ones (``bisim_coef``, ``bisim_distance`` and the variant options)
     """
 
     unused_arguments = _BISIM_ONLY
@@ -351,71 +339,34 @@ class CastroBisimSAC(ObjectiveSAC):
         }
 
 
-class BisimVariantSAC(ObjectiveSAC):
-    """DBCSAC with the later bisimulation distances and the robust-DBC guards.
+_VARIANTS_MOVED = (
+    "BisimVariantSAC was removed: the bisimulation variants are options of DBCSAC. Use "
+    "DBCSAC(policy, env, bisim_distance='mico' or 'simsr', mico_beta=..., simsr_reward_scale=..., "
+    "latent_max_norm=..., intrinsic_reward_coef=...) (zoo: --algo dbcsac -conf zoo_configs/dbcsac_mico.yml, "
+    "dbcsac_simsr.yml or dbcsac_robust.yml); a model saved by BisimVariantSAC loads with DBCSAC.load(path)"
+)
 
-    Objective: :class:`~sb3_dbc.objectives.variants.BisimulationVariantObjective`: DBC's transition and reward
-    losses, and a bisimulation term whose distance ``bisim_distance`` is DBC's (``"smooth_l1_per_dim"``, ``"l1"``),
-    MICo's (``"mico"``: ``U(x, y) = (||x||^2 + ||y||^2) / 2 + mico_beta * angle(x, y)``, sampled next states) or
-    SimSR's (``"simsr"``: ``1 - cos(x, y)``, sampled next states); optionally with a max-norm projection of the
-    latents in that term (``latent_max_norm``) and the dynamics model's prediction error added to its rewards
-    (``intrinsic_reward_coef``). With the defaults it trains exactly DBCSAC's objective.
 
-    Logged: ``bisim_loss``, ``transition_loss``, ``reward_loss``, ``intrinsic_reward`` (when used) and DBCSAC's SAC
-    keys.
+class BisimVariantSAC:
+    """Removed: the later bisimulation variants are options of :class:`~sb3_dbc.DBCSAC` (``bisim_distance``,
+    ``mico_beta``, ``simsr_reward_scale``, ``latent_max_norm``, ``intrinsic_reward_coef``). The name is kept so that
+    old code fails with that advice: constructing or loading raises a ``TypeError``.
 
-    :param policy: ``"CnnPolicy"``, ``"MlpPolicy"`` or a policy class
-    :param env: the environment
-    :param args: DBCSAC's positional arguments after ``env``
-    :param bisim_distance: ``"smooth_l1_per_dim"``, ``"l1"``, ``"mico"`` or ``"simsr"``
-    :param mico_beta: weight of MICo's angular term (``"mico"`` only)
-    :param simsr_reward_scale: multiplies the reward gap in SimSR's target (``"simsr"`` only)
-    :param latent_max_norm: radius of the max-norm projection of the latents in the bisimulation term, or ``None``
-    :param intrinsic_reward_coef: weight of the dynamics prediction error added to the bisimulation rewards
-    :param _init_setup_model: build the networks now
-    :param kwargs: DBCSAC's keyword arguments
+    :param args: ignored
+    :param kwargs: ignored
     """
 
-    unused_arguments = ()
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        raise TypeError(_VARIANTS_MOVED)
 
-    def __init__(
-        self,
-        policy: str | type[DBCPolicy],
-        env: GymEnv | str,
-        *args: Any,
-        bisim_distance: str = "smooth_l1_per_dim",
-        mico_beta: float = 0.1,
-        simsr_reward_scale: float = 1.0,
-        latent_max_norm: float | None = None,
-        intrinsic_reward_coef: float = 0.0,
-        _init_setup_model: bool = True,
-        **kwargs: Any,
-    ) -> None:
-        check_variant_arguments(bisim_distance, mico_beta, simsr_reward_scale, latent_max_norm, intrinsic_reward_coef)
-        self.mico_beta = mico_beta
-        self.simsr_reward_scale = simsr_reward_scale
-        self.latent_max_norm = latent_max_norm
-        self.intrinsic_reward_coef = intrinsic_reward_coef
-        # DBCSAC checks its own two distances: hand it one of them, then set the chosen one before the model is built.
-        dbc_distance = bisim_distance if bisim_distance in BISIM_DISTANCES else "l1"
-        super().__init__(policy, env, *args, bisim_distance=dbc_distance, _init_setup_model=False, **kwargs)
-        self.bisim_distance = bisim_distance
-        if _init_setup_model:
-            self._setup_model()
+    @classmethod
+    def load(cls, *args: Any, **kwargs: Any) -> NoReturn:
+        """Refused with the same advice (load the file with ``DBCSAC.load``).
 
-    def _aux_objective_spec(self) -> dict[str, Any]:
-        spec = super()._aux_objective_spec()  # DBCSAC's: BisimulationObjective and its arguments
-        return {
-            "aux_objective_class": BisimulationVariantObjective,
-            "aux_objective_kwargs": dict(
-                spec["aux_objective_kwargs"],
-                bisim_distance=self.bisim_distance,
-                mico_beta=self.mico_beta,
-                simsr_reward_scale=self.simsr_reward_scale,
-                latent_max_norm=self.latent_max_norm,
-                intrinsic_reward_coef=self.intrinsic_reward_coef,
-            ),
-        }
+        :param args: ignored
+        :param kwargs: ignored
+        """
+        raise TypeError(_VARIANTS_MOVED)
 
 
 #: The comparison methods by rl_zoo3 algorithm name (see :func:`sb3_dbc.zoo.register_zoo`).
@@ -425,5 +376,4 @@ BASELINES: dict[str, type[ObjectiveSAC]] = {
     "contrastivesac": ContrastiveSAC,
     "deepmdpsac": DeepMDPSAC,
     "castrobisimsac": CastroBisimSAC,
-    "bisimvariantsac": BisimVariantSAC,
 }

@@ -1,5 +1,7 @@
-"""The comparison methods (sb3_dbc.baselines): learning on a tiny image env, logged losses, save/load, gradient
-routing particular to each, argument checks, zoo registration and configs, and a tiny `sb3-dbc train`."""
+"""The comparison methods (sb3_dbc.baselines) and DBCSAC's bisimulation variants (MICo, SimSR, robust DBC):
+learning on a tiny image env, logged losses, save/load, gradient routing particular to each, the generic hooks
+(skipped auxiliary step, objective targets), argument checks, zoo registration and configs, and a tiny
+`sb3-dbc train`."""
 
 import math
 import os
@@ -13,6 +15,7 @@ import pytest
 import torch as th
 import yaml
 from dbc_fakes import TinyImageEnv, TinyStateEnv, single_thread  # noqa: F401  (single_thread is a fixture)
+from gymnasium import spaces
 from stable_baselines3.common.logger import KVWriter, Logger, configure
 from torch import nn
 
@@ -27,6 +30,8 @@ from sb3_dbc.baselines import (
     ReconstructionSAC,
 )
 from sb3_dbc.objectives import (
+    AuxiliaryObjective,
+    BisimulationObjective,
     CastroBisimObjective,
     ContrastiveObjective,
     DeepMDPObjective,
@@ -38,6 +43,7 @@ from sb3_dbc.objectives.variants import BisimulationVariantObjective
 pytestmark = pytest.mark.usefixtures("single_thread")
 
 REPO = Path(__file__).resolve().parent.parent
+VARIANT_OPTIONS = ("bisim_distance", "mico_beta", "simsr_reward_scale", "latent_max_norm", "intrinsic_reward_coef")
 SAC_KEYS = {"critic_loss", "actor_loss", "ent_coef", "ent_coef_loss", "latent_norm", "learning_rate", "n_updates"}
 
 
@@ -100,16 +106,30 @@ CASES = [
         CastroBisimObjective,
         {"psi_loss", "psi_distance", "psi_target"},
     ),
+    # DBCSAC's bisimulation variants: MICo, SimSR, and the robust-DBC guards on DBC's distance.
     (
-        BisimVariantSAC,
-        {"bisim_distance": "mico", "latent_max_norm": 5.0, "intrinsic_reward_coef": 0.1},
+        DBCSAC,
+        {"bisim_distance": "mico", "mico_beta": 0.2},
+        BisimulationVariantObjective,
+        {"bisim_loss", "transition_loss", "reward_loss"},
+    ),
+    (
+        DBCSAC,
+        {"bisim_distance": "simsr", "simsr_reward_scale": 0.01},
+        BisimulationVariantObjective,
+        {"bisim_loss", "transition_loss", "reward_loss"},
+    ),
+    (
+        DBCSAC,
+        {"latent_max_norm": 5.0, "intrinsic_reward_coef": 0.1, "update_order": "sequential"},
         BisimulationVariantObjective,
         {"bisim_loss", "transition_loss", "reward_loss", "intrinsic_reward"},
     ),
 ]
+CASE_IDS = [c[0].__name__ if c[0] is not DBCSAC else f"DBCSAC-{c[1].get('bisim_distance', 'robust')}" for c in CASES]
 
 
-@pytest.mark.parametrize(("algo", "kwargs", "objective_class", "objective_keys"), CASES, ids=[c[0].__name__ for c in CASES])
+@pytest.mark.parametrize(("algo", "kwargs", "objective_class", "objective_keys"), CASES, ids=CASE_IDS)
 def test_learn_log_save_load(tmp_path, algo, kwargs, objective_class, objective_keys):
     model = algo("CnnPolicy", image_env(), **tiny(**kwargs))
     assert isinstance(model, DBCSAC) and type(model.policy.aux_objective) is objective_class
@@ -132,6 +152,8 @@ def test_learn_log_save_load(tmp_path, algo, kwargs, objective_class, objective_
     np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], actions)
     for name, value in kwargs.items():
         assert getattr(loaded, name) == value, name
+        if name in VARIANT_OPTIONS:
+            assert getattr(loaded.policy.aux_objective, name) == value, name  # the objective got it too
     saved, restored = model.policy.state_dict(), loaded.policy.state_dict()
     assert saved.keys() == restored.keys()
     assert all(th.equal(saved[key], restored[key]) for key in saved)
@@ -186,22 +208,98 @@ def test_reconstruction_decoder_mirrors_the_encoder_and_decays_its_weights():
     assert mlp.policy.aux_objective.decoder[-1].out_features == 3
 
 
-def test_bisim_variant_with_defaults_is_dbcsac():
-    runs = [cls("CnnPolicy", image_env(), **tiny()).learn(40).policy.state_dict() for cls in (BisimVariantSAC, DBCSAC)]
+@pytest.mark.parametrize(
+    ("kwargs", "objective_class"),
+    [
+        ({}, BisimulationObjective),
+        ({"bisim_distance": "l1"}, BisimulationObjective),
+        ({"bisim_distance": "mico"}, BisimulationVariantObjective),
+        ({"bisim_distance": "simsr"}, BisimulationVariantObjective),
+        ({"bisim_distance": "l1", "latent_max_norm": 5.0}, BisimulationVariantObjective),
+        ({"intrinsic_reward_coef": 0.1}, BisimulationVariantObjective),
+    ],
+)
+def test_dbcsac_trains_dbcs_objective_unless_a_variant_is_asked_for(kwargs, objective_class):
+    objective = DBCSAC("CnnPolicy", image_env(), **tiny(**kwargs)).policy.aux_objective
+    assert type(objective) is objective_class
+    assert objective.bisim_distance == kwargs.get("bisim_distance", "smooth_l1_per_dim")
+
+
+class VariantObjectiveDBCSAC(DBCSAC):
+    """DBCSAC that trains BisimulationVariantObjective even with DBC's options."""
+
+    def _aux_objective_spec(self) -> dict:
+        return {**super()._aux_objective_spec(), "aux_objective_class": BisimulationVariantObjective}
+
+
+@pytest.mark.parametrize("update_order", ["fused", "sequential"])
+def test_variant_objective_without_guards_trains_exactly_like_dbcs(update_order):
+    runs = []
+    for cls, objective_class in ((VariantObjectiveDBCSAC, BisimulationVariantObjective), (DBCSAC, BisimulationObjective)):
+        model = cls("CnnPolicy", image_env(), **tiny(update_order=update_order))  # seeds the global generators
+        assert type(model.policy.aux_objective) is objective_class
+        runs.append(model.learn(40).policy.state_dict())
     assert runs[0].keys() == runs[1].keys()
     assert all(th.equal(runs[0][key], runs[1][key]) for key in runs[0])
+
+
+class ConstantObjective(AuxiliaryObjective):
+    """A parameter of its own, a loss without gradient, and a count of update_targets() calls."""
+
+    def __init__(self, latent_dim: int, action_space) -> None:
+        super().__init__(latent_dim, action_space)
+        self.weight = nn.Parameter(th.ones(3))
+        self.target_updates = 0
+
+    def forward(self, batch) -> dict[str, th.Tensor]:
+        return {"loss": batch.z.new_zeros(())}
+
+    def update_targets(self) -> None:
+        self.target_updates += 1
+
+
+class ConstantObjectiveDBCSAC(DBCSAC):
+    def _aux_objective_spec(self) -> dict:
+        return {"aux_objective_class": ConstantObjective, "aux_objective_kwargs": {}}
+
+
+@pytest.mark.parametrize("update_order", ["fused", "sequential"])
+def test_dbcsac_skips_the_auxiliary_step_of_a_loss_without_gradient_and_updates_objective_targets(update_order):
+    model = ConstantObjectiveDBCSAC("CnnPolicy", image_env(), **tiny(update_order=update_order, target_update_interval=2))
+    objective = model.policy.aux_objective
+    model.learn(20)  # random steps only
+    encoder = snapshot(model.policy.encoder)
+    model.train(gradient_steps=4, batch_size=16)  # updates 0..3: targets at 0 and 2
+    assert objective.target_updates == 2
+    assert changed(encoder, model.policy.encoder) == set(encoder)  # the critic trained the encoder
+    assert model.critic.optimizer.state
+    # Neither auxiliary optimizer ever stepped (a step with zero gradients would still move Adam's state).
+    assert model.policy.encoder_optimizer.state == {} and model.policy.aux_optimizer.state == {}
+    assert th.equal(objective.weight, th.ones(3))
+
+
+def test_objectives_without_targets_inherit_a_no_op_update_targets():
+    objective = BisimulationObjective(4, spaces.Box(-1.0, 1.0, (2,), np.float32))
+    assert type(objective).update_targets is AuxiliaryObjective.update_targets
+    before = {key: value.clone() for key, value in objective.state_dict().items()}
+    objective.update_targets()
+    assert all(th.equal(before[key], value) for key, value in objective.state_dict().items())
+    assert CastroBisimObjective.update_targets is not AuxiliaryObjective.update_targets
+
+
+def test_bisim_variant_sac_is_gone_with_advice(tmp_path):
+    assert "bisimvariantsac" not in BASELINES
+    message = r"BisimVariantSAC was removed.*DBCSAC\(policy, env, bisim_distance='mico' or 'simsr'.*DBCSAC.load"
+    with pytest.raises(TypeError, match=message):
+        BisimVariantSAC("CnnPolicy", image_env(), bisim_distance="mico")
+    with pytest.raises(TypeError, match=message):
+        BisimVariantSAC.load(tmp_path / "model.zip")
 
 
 def test_tensorboard_run_is_named_after_the_method(tmp_path):
     pytest.importorskip("tensorboard", reason="tensorboard is not installed")
     DeepMDPSAC("CnnPolicy", image_env(), tensorboard_log=str(tmp_path), **tiny()).learn(25)
     assert list((tmp_path / "DeepMDPSAC_1").glob("events.out.tfevents.*"))
-
-
-def test_simsr_variant_learns():
-    model = BisimVariantSAC("CnnPolicy", image_env(), **tiny(bisim_distance="simsr", simsr_reward_scale=0.01))
-    model.learn(30)
-    assert model.policy.aux_objective.bisim_distance == "simsr" and model.bisim_distance == "simsr"
 
 
 @pytest.mark.parametrize(
@@ -228,9 +326,22 @@ def test_simsr_variant_learns():
         (CastroBisimSAC, {"psi_hidden": 0}, ValueError, "psi_hidden must be an integer >= 1, got 0"),
         (CastroBisimSAC, {"psi_tau": 1.5}, ValueError, r"psi_tau must be in \[0, 1\], got 1.5"),
         (CastroBisimSAC, {"psi_pairs": "half"}, ValueError, "Unknown psi_pairs 'half'; accepted: all, permutation"),
-        (BisimVariantSAC, {"bisim_distance": "cosine"}, ValueError, "accepted: l1, smooth_l1_per_dim, mico, simsr"),
-        (BisimVariantSAC, {"mico_beta": 0.3}, ValueError, "mico_beta is used only with bisim_distance='mico'"),
-        (BisimVariantSAC, {"bisim_distance": "mico", "bisim_coef": -1.0}, ValueError, "bisim_coef must be >= 0"),
+        # DBCSAC's bisimulation variant options configure an objective the comparison methods do not train.
+        (DeepMDPSAC, {"mico_beta": 0.1}, TypeError, "DeepMDPSAC does not use mico_beta"),
+        (
+            EncoderSAC,
+            {"latent_max_norm": 5.0, "intrinsic_reward_coef": 0.1},
+            TypeError,
+            "EncoderSAC does not use intrinsic_reward_coef, latent_max_norm",
+        ),
+        (
+            ContrastiveSAC,
+            {"bisim_distance": "mico", "simsr_reward_scale": 1.0},
+            TypeError,
+            "ContrastiveSAC does not use bisim_distance, simsr_reward_scale",
+        ),
+        (DBCSAC, {"bisim_distance": "cosine"}, ValueError, "accepted: l1, smooth_l1_per_dim, mico, simsr"),
+        (DBCSAC, {"bisim_distance": "mico", "latent_max_norm": -1}, ValueError, "latent_max_norm must be None"),
     ],
 )
 def test_bad_arguments_fail_before_any_network_is_built(monkeypatch, algo, kwargs, error, message):
@@ -249,9 +360,6 @@ CONFIGS = {
     "contrastivesac.yml": "contrastivesac",
     "deepmdpsac.yml": "deepmdpsac",
     "castrobisimsac.yml": "castrobisimsac",
-    "bisimvariantsac.yml": "bisimvariantsac",
-    "bisimvariantsac_simsr.yml": "bisimvariantsac",
-    "bisimvariantsac_robust.yml": "bisimvariantsac",
 }
 
 

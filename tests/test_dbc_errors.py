@@ -49,7 +49,19 @@ def test_unknown_policy_alias():
             {"transition_model": "gaussian"},
             "Unknown transition_model 'gaussian'; accepted: probabilistic, deterministic, ensemble",
         ),
-        ({"bisim_distance": "l2"}, "Unknown bisim_distance 'l2'; accepted: l1, smooth_l1_per_dim"),
+        ({"bisim_distance": "l2"}, "Unknown bisim_distance 'l2'; accepted: l1, smooth_l1_per_dim, mico, simsr"),
+        ({"bisim_distance": "cosine"}, "Unknown bisim_distance 'cosine'; accepted: l1, smooth_l1_per_dim, mico, simsr"),
+        ({"latent_max_norm": -1}, r"latent_max_norm must be None \(off\) or a number > 0, got -1"),
+        ({"latent_max_norm": 0.0}, "latent_max_norm must be None .* got 0.0"),
+        ({"intrinsic_reward_coef": -0.5}, "intrinsic_reward_coef must be a number >= 0, got -0.5"),
+        ({"bisim_distance": "mico", "mico_beta": -0.1}, "mico_beta must be a number >= 0, got -0.1"),
+        ({"bisim_distance": "simsr", "simsr_reward_scale": -1.0}, "simsr_reward_scale must be a number >= 0, got -1.0"),
+        # An option of another distance is refused rather than ignored (the defaults are always accepted).
+        ({"bisim_distance": "l1", "mico_beta": 0.3}, "mico_beta is used only with bisim_distance='mico', got .*'l1'"),
+        ({"mico_beta": 0.3}, "mico_beta is used only with bisim_distance='mico', got .*'smooth_l1_per_dim'"),
+        ({"bisim_distance": "mico", "simsr_reward_scale": 0.1}, "simsr_reward_scale is used only with .*'simsr'"),
+        ({"bisim_distance": "simsr", "latent_max_norm": 1.0}, "latent_max_norm has no effect with bisim_distance='simsr'"),
+        ({"bisim_distance": "mico", "bisim_coef": -1.0}, "bisim_coef must be >= 0, got -1.0"),
         ({"update_order": "parallel"}, "Unknown update_order 'parallel'; accepted: fused, sequential"),
         ({"bisim_coef": -0.5}, "bisim_coef must be >= 0, got -0.5"),
         ({"dynamics_weight_decay": -1e-7}, "dynamics_weight_decay must be >= 0"),
@@ -86,3 +98,5 @@ def test_bad_arguments_fail_before_any_network_is_built(monkeypatch):
     monkeypatch.setattr(DBCSAC, "_setup_model", lambda self: pytest.fail("_setup_model ran"))
     with pytest.raises(ValueError, match="bisim_coef"):
         DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(bisim_coef=-1.0))
+    with pytest.raises(ValueError, match="intrinsic_reward_coef"):
+        DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(bisim_distance="mico", intrinsic_reward_coef=-1.0))

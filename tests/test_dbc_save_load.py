@@ -1,5 +1,7 @@
 """DBCSAC save/load round-trips everything: networks, targets, dynamics head, optimizers, counters."""
 
+import inspect
+
 import numpy as np
 import pytest
 import torch as th
@@ -40,6 +42,12 @@ def observations(env, n: int = 5) -> np.ndarray:
         (TinyImageEnv, "CnnPolicy", {}),
         (TinyImageEnv, "CnnPolicy", {"transition_model": "ensemble", "ensemble_size": 2, "update_order": "sequential"}),
         (TinyStateEnv, "MlpPolicy", {"transition_model": "deterministic", "ent_coef": 0.2, "bisim_distance": "l1"}),
+        # A bisimulation variant: its options (and its objective) come back, and training continues exactly.
+        (
+            TinyImageEnv,
+            "CnnPolicy",
+            {"bisim_distance": "mico", "mico_beta": 0.2, "latent_max_norm": 3.0, "intrinsic_reward_coef": 0.05},
+        ),
     ],
 )
 def test_round_trip(tmp_path, env_class, policy, overrides):
@@ -56,6 +64,10 @@ def test_round_trip(tmp_path, env_class, policy, overrides):
     assert loaded._n_updates == model._n_updates == 13
     for name in ("encoder_tau", "bisim_coef", "bisim_distance", "transition_model", "update_order", "actor_lr", "tau"):
         assert getattr(loaded, name) == getattr(model, name)
+    for name in ("mico_beta", "simsr_reward_scale", "latent_max_norm", "intrinsic_reward_coef"):
+        default = inspect.signature(DBCSAC).parameters[name].default
+        assert getattr(loaded, name) == getattr(model, name) == overrides.get(name, default), name
+    assert type(loaded.policy.aux_objective) is type(model.policy.aux_objective)
     # Every state dict SB3 saves (policy with encoder, target encoder, actor head, critics, dynamics head and
     # reward decoder; every optimizer) and the entropy coefficient.
     state_dicts, variables = model._get_torch_save_params()

@@ -247,7 +247,15 @@ def load_config(name):
         return yaml.safe_load(file)
 
 
-@pytest.mark.parametrize("name", ["dbcsac.yml", "sac.yml"])
+#: DBCSAC's bisimulation variant configs (``--algo dbcsac``) and the options each sets over zoo_configs/dbcsac.yml.
+VARIANT_CONFIGS = {
+    "dbcsac_mico.yml": {"bisim_distance": "mico", "mico_beta": 0.1},
+    "dbcsac_simsr.yml": {"bisim_distance": "simsr", "simsr_reward_scale": 1.0},
+    "dbcsac_robust.yml": {"bisim_distance": "smooth_l1_per_dim", "latent_max_norm": 100.0, "intrinsic_reward_coef": 0.1},
+}
+
+
+@pytest.mark.parametrize("name", ["dbcsac.yml", "sac.yml", *VARIANT_CONFIGS])
 def test_paper_configs_cover_every_task_in_three_settings(name):
     expected = {f"sb3_dbc/{task}{setting}-v0" for task in PAPER_TASKS for setting in ("", "-ideal_gas", "-video")}
     assert set(load_config(name)) == expected
@@ -282,6 +290,16 @@ def test_dbcsac_config_follows_the_authors_run_scripts():
     assert config["sb3_dbc/cheetah-run-ideal_gas-v0"]["transition_model"] == "probabilistic"
 
 
+@pytest.mark.parametrize("name", list(VARIANT_CONFIGS))
+def test_variant_configs_are_dbcsac_yml_plus_the_variant_options(name):
+    base, config = load_config("dbcsac.yml"), load_config(name)
+    assert config.keys() == base.keys()
+    for env_id, entry in config.items():
+        assert entry == {**base[env_id], **VARIANT_CONFIGS[name]}, env_id
+    command = f"#   sb3-dbc train --algo dbcsac --env sb3_dbc/cheetah-run-video-v0 -conf zoo_configs/{name} "
+    assert any(line.startswith(command) for line in (CONFIG_DIR / name).read_text().splitlines()[:5])
+
+
 def _distinct_entries():
     seen, cases = set(), []
     for name, algo in (
@@ -289,17 +307,18 @@ def _distinct_entries():
         ("sac.yml", "sac"),
         ("dbcsac_generalization.yml", "dbcsac"),
         ("demo.yml", "dbcsac"),
+        *((name, "dbcsac") for name in VARIANT_CONFIGS),
     ):
         for env_id, entry in load_config(name).items():
             key = (name, yaml.safe_dump(entry, sort_keys=True))
             if key not in seen:
                 seen.add(key)
-                cases.append(pytest.param(algo, env_id, entry, id=f"{name}:{env_id}"))
+                cases.append(pytest.param(name, algo, env_id, entry, id=f"{name}:{env_id}"))
     return cases
 
 
-@pytest.mark.parametrize(("algo", "env_id", "entry"), _distinct_entries())
-def test_config_entries_build_with_rl_zoo3_evaluation_rules(algo, env_id, entry):
+@pytest.mark.parametrize(("config_name", "algo", "env_id", "entry"), _distinct_entries())
+def test_config_entries_build_with_rl_zoo3_evaluation_rules(config_name, algo, env_id, entry):
     assert env_id in gym.registry
     hyperparams = dict(entry)
     for key in ("n_timesteps", "env_kwargs", "eval_env_kwargs"):
@@ -313,6 +332,8 @@ def test_config_entries_build_with_rl_zoo3_evaluation_rules(algo, env_id, entry)
     # Build the model with the entry's own arguments (a tiny replay buffer: only the arguments are under test).
     model = ALGOS[algo](env=env, **{**hyperparams, "buffer_size": 10})
     assert isinstance(model, sb3_dbc.DBCSAC if algo == "dbcsac" else SAC)
+    for option, value in VARIANT_CONFIGS.get(config_name, {}).items():
+        assert getattr(model, option) == getattr(model.policy.aux_objective, option) == value, option
     if algo == "sac":
         assert isinstance(model.replay_buffer, sb3_dbc.FrameStackReplayBuffer)
         assert isinstance(model.policy.critic.features_extractor, sb3_dbc.DBCEncoder)

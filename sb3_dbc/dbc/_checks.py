@@ -6,7 +6,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sb3_dbc.common.torch_layers import TRANSITION_MODELS
-from sb3_dbc.losses import BISIM_DISTANCES
+from sb3_dbc.objectives.variants import check_variant_arguments
 
 #: Accepted values of ``update_order``.
 UPDATE_ORDERS = ("fused", "sequential")
@@ -50,7 +50,8 @@ def check_arguments(
 ) -> None:
     """Reject bad DBCSAC input at construction, naming the value and what is accepted.
 
-    :param algo: the DBCSAC under construction, with its DBC hyperparameters already set as attributes
+    :param algo: the DBCSAC under construction, with its DBC hyperparameters (the bisimulation variant options
+        included) already set as attributes
     :param env: the environment argument (spaces are checked when it has them; an env id is checked by SB3)
     :param batch_size: minibatch size
     :param tau: Polyak rate of the target Q heads
@@ -78,7 +79,10 @@ def check_arguments(
             raise ValueError(f"{name} must be >= 0, got {value}")
     _check_ent_coef(ent_coef)
     _check_choice("transition_model", algo.transition_model, TRANSITION_MODELS)
-    _check_choice("bisim_distance", algo.bisim_distance, BISIM_DISTANCES)
+    # bisim_distance (VARIANT_DISTANCES), mico_beta, simsr_reward_scale, latent_max_norm, intrinsic_reward_coef.
+    check_variant_arguments(
+        algo.bisim_distance, algo.mico_beta, algo.simsr_reward_scale, algo.latent_max_norm, algo.intrinsic_reward_coef
+    )
     _check_choice("update_order", algo.update_order, UPDATE_ORDERS)
     lrs = {"learning_rate": learning_rate, "ent_coef_lr": algo.ent_coef_lr}
     lrs.update({f"{group}_lr": getattr(algo, f"{group}_lr") for group in ("actor", "critic", "encoder", "dynamics")})

@@ -16,7 +16,9 @@ from torch.nn import functional as F
 
 from sb3_dbc.dbc._checks import check_arguments
 from sb3_dbc.dbc.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy
+from sb3_dbc.losses import BISIM_DISTANCES
 from sb3_dbc.objectives import BisimulationObjective, LatentBatch
+from sb3_dbc.objectives.variants import BisimulationVariantObjective
 
 SelfDBCSAC = TypeVar("SelfDBCSAC", bound="DBCSAC")
 
@@ -34,7 +36,17 @@ class DBCSAC(SAC):
        dynamics optimizer step;
     3. every ``actor_update_freq`` updates: actor and entropy coefficient, on detached trunk features;
     4. every ``target_update_interval`` updates: Q heads -> target with ``tau``, encoder -> target encoder with
-       ``encoder_tau``.
+       ``encoder_tau``, and the auxiliary objective's own targets (:meth:`AuxiliaryObjective.update_targets`).
+
+    An auxiliary loss without gradient (no auxiliary objective, as in :class:`~sb3_dbc.EncoderSAC`) skips step 2's
+    backward pass and optimizer steps.
+
+    The bisimulation term ``J(phi)`` is DBC's by default (:class:`~sb3_dbc.objectives.BisimulationObjective`).
+    Later variants are options (then :class:`~sb3_dbc.objectives.variants.BisimulationVariantObjective` is
+    trained; the transition and reward losses stay DBC's): MICo's distance (``bisim_distance="mico"``, Castro et
+    al. 2021), SimSR's cosine distance (``"simsr"``, Zang et al. 2022), both with the target encoder's latents of
+    the sampled next observations in the target; and the robust-DBC guards (Kemertas & Aumentado-Armstrong 2021),
+    ``latent_max_norm`` and ``intrinsic_reward_coef``.
 
     ``update_order="sequential"`` evaluates every loss at the parameters the authors' code uses (three conv passes
     over the observations and three over the next observations per update). ``"fused"`` (default) makes one conv
@@ -70,7 +82,16 @@ class DBCSAC(SAC):
     :param encoder_tau: Polyak rate of the target encoder
     :param actor_update_freq: update the actor and entropy coefficient every this many gradient steps
     :param bisim_coef: weight of the bisimulation loss (>= 0)
-    :param bisim_distance: ``"smooth_l1_per_dim"`` (authors' code) or ``"l1"`` (paper, Eq. 4)
+    :param bisim_distance: latent distance of the bisimulation loss: ``"smooth_l1_per_dim"`` (authors' code),
+        ``"l1"`` (paper, Eq. 4), ``"mico"`` (MICo: ``(||x||^2 + ||y||^2) / 2 + mico_beta * angle(x, y)``) or
+        ``"simsr"`` (SimSR: ``1 - cos(x, y)``)
+    :param mico_beta: weight of MICo's angular term (``bisim_distance="mico"`` only)
+    :param simsr_reward_scale: multiplies the reward gap in SimSR's target (``bisim_distance="simsr"`` only)
+    :param latent_max_norm: radius of the max-norm projection of the latents in the bisimulation term (L1 ball for
+        the L1 distances, L2 for MICo; not with ``"simsr"``), or ``None`` (off)
+    :param intrinsic_reward_coef: weight of the dynamics model's prediction error added to the rewards of the
+        bisimulation target (0: off; logged as ``train/intrinsic_reward``, its batch mean before the coefficient);
+        the critic's rewards stay the environment's
     :param transition_model: ``"probabilistic"``, ``"deterministic"`` or ``"ensemble"``
     :param ensemble_size: members of the ensemble
     :param actor_lr: actor learning rate (``None``: ``learning_rate``)
@@ -127,6 +148,10 @@ class DBCSAC(SAC):
         actor_update_freq: int = 2,
         bisim_coef: float = 0.5,
         bisim_distance: str = "smooth_l1_per_dim",
+        mico_beta: float = 0.1,
+        simsr_reward_scale: float = 1.0,
+        latent_max_norm: float | None = None,
+        intrinsic_reward_coef: float = 0.0,
         transition_model: str = "probabilistic",
         ensemble_size: int = 5,
         actor_lr: float | Schedule | None = None,
@@ -153,6 +178,10 @@ class DBCSAC(SAC):
         self.actor_update_freq = actor_update_freq
         self.bisim_coef = bisim_coef
         self.bisim_distance = bisim_distance
+        self.mico_beta = mico_beta
+        self.simsr_reward_scale = simsr_reward_scale
+        self.latent_max_norm = latent_max_norm
+        self.intrinsic_reward_coef = intrinsic_reward_coef
         self.transition_model = transition_model
         self.ensemble_size = ensemble_size
         self.actor_lr, self.critic_lr, self.encoder_lr, self.dynamics_lr = actor_lr, critic_lr, encoder_lr, dynamics_lr
@@ -200,17 +229,31 @@ class DBCSAC(SAC):
     # ------------------------------------------------------------------------------------------------------------
 
     def _aux_objective_spec(self) -> dict[str, Any]:
-        """The auxiliary objective and its arguments (override in a subclass to train another objective)."""
-        return {
-            "aux_objective_class": BisimulationObjective,
-            "aux_objective_kwargs": dict(
-                transition_model=self.transition_model,
-                ensemble_size=self.ensemble_size,
-                bisim_distance=self.bisim_distance,
-                bisim_coef=self.bisim_coef,
-                discount=self.gamma,
-            ),
-        }
+        """The auxiliary objective and its arguments (override in a subclass to train another objective).
+
+        DBC's :class:`~sb3_dbc.objectives.BisimulationObjective` unless a bisimulation variant is asked for (MICo,
+        SimSR, a max norm or an intrinsic reward): then
+        :class:`~sb3_dbc.objectives.variants.BisimulationVariantObjective`.
+        """
+        kwargs: dict[str, Any] = dict(
+            transition_model=self.transition_model,
+            ensemble_size=self.ensemble_size,
+            bisim_distance=self.bisim_distance,
+            bisim_coef=self.bisim_coef,
+            discount=self.gamma,
+        )
+        dbc_objective = (
+            self.bisim_distance in BISIM_DISTANCES and self.latent_max_norm is None and not self.intrinsic_reward_coef > 0
+        )
+        if dbc_objective:
+            return {"aux_objective_class": BisimulationObjective, "aux_objective_kwargs": kwargs}
+        kwargs.update(
+            mico_beta=self.mico_beta,
+            simsr_reward_scale=self.simsr_reward_scale,
+            latent_max_norm=self.latent_max_norm,
+            intrinsic_reward_coef=self.intrinsic_reward_coef,
+        )
+        return {"aux_objective_class": BisimulationVariantObjective, "aux_objective_kwargs": kwargs}
 
     def _setup_model(self) -> None:
         self._maybe_use_frame_stack_buffer()
@@ -382,6 +425,8 @@ class DBCSAC(SAC):
 
     @staticmethod
     def _step(loss: th.Tensor, optimizers: list[th.optim.Optimizer | None]) -> None:
+        if not loss.requires_grad:
+            return  # a constant loss (no auxiliary objective, update_order="sequential"): nothing to step
         active = [opt for opt in optimizers if opt is not None]
         for opt in active:
             opt.zero_grad()
@@ -391,7 +436,12 @@ class DBCSAC(SAC):
 
     def _critic_and_encoder_steps(self, critic_loss: th.Tensor, aux_loss: th.Tensor) -> None:
         """Both gradients from one forward pass, kept apart: the critic optimizer steps the Q heads and encoder with
-        the TD gradient, then the encoder and dynamics optimizers step with the auxiliary gradient."""
+        the TD gradient, then the encoder and dynamics optimizers step with the auxiliary gradient (skipped when the
+        auxiliary loss carries no gradient)."""
+        if not aux_loss.requires_grad:
+            # A constant auxiliary loss has no gradient: only the critic (Q heads and encoder) learns.
+            self._step(critic_loss, [self.critic.optimizer])
+            return
         encoder_params = list(self.policy.encoder.parameters())
         optimizers = [self.critic.optimizer, self.policy.encoder_optimizer, self.policy.aux_optimizer]
         for opt in optimizers:
@@ -441,6 +491,7 @@ class DBCSAC(SAC):
         polyak_update(q_heads, q_heads_target, self.tau)
         polyak_update(self.policy.encoder.parameters(), self.policy.target_encoder.parameters(), self.encoder_tau)
         polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+        self.policy.aux_objective.update_targets()  # the objective's own targets, if it has any
 
     # ------------------------------------------------------------------------------------------------------------
     # Learning and saving

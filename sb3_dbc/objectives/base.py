@@ -3,7 +3,10 @@
 An auxiliary objective is a loss on the encoder's latent (and on its own parameters, e.g. a dynamics model),
 trained next to SAC's critic loss. DBCSAC calls it once per gradient step with a :class:`LatentBatch`, sums
 nothing itself, and steps two optimizers with the returned ``"loss"``: the encoder optimizer (the gradient that
-reaches the latent ``z``) and the objective's own optimizer (its parameters, if it has any).
+reaches the latent ``z``) and the objective's own optimizer (its parameters, if it has any). A loss that carries no
+gradient (``loss.requires_grad`` False) skips the auxiliary backward pass and both optimizer steps. Whenever DBCSAC
+updates its target networks it also calls :meth:`AuxiliaryObjective.update_targets`, for objectives with target
+networks of their own.
 """
 
 from abc import ABC, abstractmethod
@@ -41,8 +44,9 @@ class LatentBatch:
 class AuxiliaryObjective(nn.Module, ABC):
     """Base class of auxiliary objectives.
 
-    Subclasses take ``(latent_dim, action_space, **kwargs)`` and implement :meth:`forward`. Their parameters are
-    saved with the policy and trained by a separate optimizer (DBCSAC's ``dynamics_*`` settings).
+    Subclasses take ``(latent_dim, action_space, **kwargs)`` and implement :meth:`forward`; an objective with target
+    networks of its own overrides :meth:`update_targets`. Their parameters are saved with the policy and trained by
+    a separate optimizer (DBCSAC's ``dynamics_*`` settings).
 
     :param latent_dim: size Z of the encoder latent
     :param action_space: the (Box) action space
@@ -58,6 +62,12 @@ class AuxiliaryObjective(nn.Module, ABC):
     def forward(self, batch: LatentBatch) -> dict[str, th.Tensor]:
         """Compute the objective on one batch.
 
-        :return: ``{"loss": scalar to minimise (differentiable), name: detached scalar, ...}``; every entry except
-            ``"loss"`` is logged by DBCSAC as ``train/<name>``.
+        :return: ``{"loss": scalar to minimise (differentiable; a constant without gradient skips the auxiliary
+            step), name: detached scalar, ...}``; every entry except ``"loss"`` is logged by DBCSAC as
+            ``train/<name>``.
+        """
+
+    def update_targets(self) -> None:
+        """Update the objective's own target networks; DBCSAC calls it each time it updates its targets (every
+        ``target_update_interval`` gradient steps, after the Q-head and encoder targets). Default: nothing to update.
         """
