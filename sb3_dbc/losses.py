@@ -74,6 +74,16 @@ def gaussian_w2(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, sigma_j: t
     return _safe_sqrt(((mu_i - mu_j).pow(2) + (sigma_i - sigma_j).pow(2)).sum(dim=-1))
 
 
+def batch_discount(discount: float | th.Tensor, like: th.Tensor) -> th.Tensor:
+    """
+    :param discount: a float, or a tensor of shape (B,) or (B, 1) (per-transition discounts, e.g. ``gamma * (1 - done)``)
+    :param like: a (B, ...) tensor whose dtype, device and batch size the result takes
+    :return: a scalar tensor, or shape (B,) to broadcast against per-pair distances
+    """
+    discount = th.as_tensor(discount, dtype=like.dtype, device=like.device)
+    return discount.reshape(like.shape[0]) if discount.ndim > 0 else discount
+
+
 def bisimulation_loss(
     z_i: th.Tensor,
     z_j: th.Tensor,
@@ -128,9 +138,7 @@ def bisimulation_loss(
     if mu_i.shape[0] != batch_size:
         raise ValueError(f"bisimulation_loss: mu has batch size {mu_i.shape[0]}, the latents {batch_size}")
     r_i, r_j = r_i.reshape(batch_size), r_j.reshape(batch_size)
-    discount = th.as_tensor(discount, dtype=z_i.dtype, device=z_i.device)
-    if discount.ndim > 0:
-        discount = discount.reshape(batch_size)
+    discount = batch_discount(discount, z_i)
 
     if distance == "l1":
         z_dist = (z_i - z_j).abs().sum(dim=-1)

@@ -15,6 +15,8 @@ next latents are passed in by the caller, detached, so the targets carry no grad
 import torch as th
 from torch.nn import functional as F
 
+from sb3_dbc.losses import batch_discount
+
 #: Guards the cosine against a zero-norm latent (MICo's code uses the same constant).
 COSINE_EPS = 1e-9
 
@@ -82,11 +84,6 @@ def _reward_gap(r_i: th.Tensor, r_j: th.Tensor, batch_size: int) -> th.Tensor:
     return (r_i.reshape(batch_size) - r_j.reshape(batch_size)).abs()
 
 
-def _discount(discount: float | th.Tensor, like: th.Tensor) -> th.Tensor:
-    discount = th.as_tensor(discount, dtype=like.dtype, device=like.device)
-    return discount.reshape(like.shape[0]) if discount.ndim > 0 else discount
-
-
 def mico_loss(
     z_i: th.Tensor,
     z_j: th.Tensor,
@@ -110,7 +107,7 @@ def mico_loss(
     :return: scalar tensor
     """
     _check_pairs("mico_loss(next)", next_i, next_j)
-    target = _reward_gap(r_i, r_j, z_i.shape[0]) + _discount(discount, z_i) * mico_distance(next_i, next_j, beta)
+    target = _reward_gap(r_i, r_j, z_i.shape[0]) + batch_discount(discount, z_i) * mico_distance(next_i, next_j, beta)
     return (mico_distance(z_i, z_j, beta) - target).pow(2).mean()
 
 
@@ -141,7 +138,8 @@ def simsr_loss(
     :return: scalar tensor
     """
     _check_pairs("simsr_loss(next)", next_i, next_j)
-    target = reward_scale * _reward_gap(r_i, r_j, z_i.shape[0]) + _discount(discount, z_i) * cosine_distance(next_i, next_j)
+    next_distance = cosine_distance(next_i, next_j)
+    target = reward_scale * _reward_gap(r_i, r_j, z_i.shape[0]) + batch_discount(discount, z_i) * next_distance
     return (cosine_distance(z_i, z_j) - target).pow(2).mean()
 
 
