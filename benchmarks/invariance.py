@@ -25,11 +25,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 from typing import Any
 
-from pixel_sweep import METHOD_LABELS, RunSpec, add_common_arguments, mean_and_sem, run_sweep
+from pixel_sweep import METHOD_CLASSES, METHOD_LABELS, RunSpec, add_common_arguments, limit_threads, mean_and_sem, run_sweep
 
+import sb3_dbc
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
 
 TRAIN_PHOTOS = list(DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2])
@@ -39,23 +41,47 @@ N_STATES, N_BACKGROUNDS = 64, 6
 
 
 def score_backgrounds(model: Any, spec: RunSpec) -> dict[str, Any]:
-    """Invariance scores of the model's critic encoder under the three background settings (run in the worker)."""
+    """Invariance scores of the model's critic encoder, per background setting (run in the worker).
+
+    Settings: ``held-out video`` (photographs the training env did not show; only if there are any), ``ideal gas``
+    and ``train video`` (the training env's photographs). The model must have trained with ``distractor="video"``.
+    """
     from sb3_dbc import make_dmc_env
     from sb3_dbc.analysis import invariance_score
 
+    if spec.env_kwargs.get("distractor") != "video":
+        raise ValueError(f"{spec.folder} trained with distractor={spec.env_kwargs.get('distractor')!r}, not 'video'")
     base = {key: value for key, value in spec.env_kwargs.items() if key not in ("distractor", "distractor_kwargs")}
-    settings = {
-        "held-out video": {"distractor": "video", "distractor_kwargs": {"photos": HELD_OUT_PHOTOS}},
-        "ideal gas": {"distractor": "ideal_gas"},
-        "train video": {"distractor": "video", "distractor_kwargs": {"photos": TRAIN_PHOTOS}},
-    }
+    train_photos = list(spec.env_kwargs.get("distractor_kwargs", {}).get("photos", DEFAULT_PHOTOS))
+    held_out = [photo for photo in DEFAULT_PHOTOS if photo not in train_photos]
+    settings: dict[str, dict[str, Any]] = {}
+    if held_out:
+        settings["held-out video"] = {"distractor": "video", "distractor_kwargs": {"photos": held_out}}
+    settings["ideal gas"] = {"distractor": "ideal_gas"}
+    settings["train video"] = {"distractor": "video", "distractor_kwargs": {"photos": train_photos}}
     scores = {}
     for name, distractor in settings.items():
-        env = make_dmc_env(DOMAIN, TASK, seed=spec.seed + 3000, **base, **distractor)
+        env = make_dmc_env(spec.domain, spec.task, seed=spec.seed + 3000, **base, **distractor)
         result = invariance_score(model, env, n_states=N_STATES, n_backgrounds=N_BACKGROUNDS, seed=spec.seed)
         env.close()
         scores[name] = {key: result[key] for key in ("score", "same_state_distance", "different_state_distance")}
     return scores
+
+
+def score_saved_runs(folder: Path) -> list[dict[str, Any]]:
+    """Score the saved models of another sweep (e.g. ``distractor_control.py``'s natural-video runs) in this process."""
+    limit_threads()
+    results = []
+    for path in sorted(folder.glob("*/result.json")):
+        result = json.loads(path.read_text())
+        spec = RunSpec(**result["spec"])
+        model = getattr(sb3_dbc, METHOD_CLASSES[spec.method]).load(path.parent / "model.zip", device="cpu")
+        result["analysis"] = score_backgrounds(model, spec)
+        results.append(result)
+        print(report(result), flush=True)
+    if not results:
+        raise FileNotFoundError(f"No */result.json under {folder}")
+    return results
 
 
 def make_specs(args: argparse.Namespace) -> list[RunSpec]:
@@ -90,19 +116,32 @@ def report(result: dict[str, Any]) -> str:
     return f"{spec['method']:>14} seed {spec['seed']}: invariance {text}; return {result['final_return']:.1f}"
 
 
-def summarize(results: list[dict[str, Any]], args: argparse.Namespace, wall_minutes: float) -> str:
+def describe(results: list[dict[str, Any]]) -> str:
+    """What the runs trained on, from their stored specs."""
+    spec = results[0]["spec"]
+    env_kwargs = spec["env_kwargs"]
+    photos = env_kwargs.get("distractor_kwargs", {}).get("photos", DEFAULT_PHOTOS)
+    seeds = sorted({result["spec"]["seed"] for result in results})
+    return (
+        f"{spec['domain']}-{spec['task']}, natural video in training (offline photo pans over {len(photos)} of the "
+        f"{len(DEFAULT_PHOTOS)} default photographs), {env_kwargs['image_size']}x{env_kwargs['image_size']}, action "
+        f"repeat {env_kwargs['action_repeat']}, {spec['steps']} agent steps ({spec['steps'] * env_kwargs['action_repeat']} "
+        f"env steps), seeds {seeds}; score = same-state / different-state latent L1 distance ({N_STATES} states x "
+        f"{N_BACKGROUNDS} backgrounds), lower = more invariant."
+    )
+
+
+def summarize(results: list[dict[str, Any]], methods: list[str], note: str) -> str:
     settings = list(results[0]["analysis"])
+    methods = [method for method in methods if any(result["spec"]["method"] == method for result in results)]
     lines = [
-        f"cheetah-run, natural video (offline photo pans) in training, {args.image_size}x{args.image_size}, action "
-        f"repeat {ACTION_REPEAT}, {args.steps} agent steps ({args.steps * ACTION_REPEAT} env steps), seeds {args.seeds}; "
-        f"score = same-state / different-state latent L1 distance ({N_STATES} states x {N_BACKGROUNDS} backgrounds), "
-        f"lower = more invariant. Sweep wall time {wall_minutes:.1f} min.",
+        f"{describe(results)} {note}",
         "",
         "| method | " + " | ".join(f"score, {name}" for name in settings) + " | final return |",
         "|---" * (len(settings) + 2) + "|",
     ]
     summary: dict[str, Any] = {}
-    for method in args.methods:
+    for method in methods:
         runs = [result for result in results if result["spec"]["method"] == method]
         row = {name: mean_and_sem([run["analysis"][name]["score"] for run in runs]) for name in settings}
         row["final return"] = mean_and_sem([run["final_return"] for run in runs])
@@ -115,7 +154,7 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace, wall_minu
         )
     if "sac" in summary:
         lines += ["", "Ratio of mean score to SAC (same encoder), per setting (< 1: more invariant than SAC):"]
-        for method in args.methods:
+        for method in methods:
             if method != "sac":
                 ratios = ", ".join(f"{name} {summary[method][name][0] / summary['sac'][name][0]:.2f}" for name in settings)
                 lines.append(f"- {METHOD_LABELS[method]}: {ratios}")
@@ -128,15 +167,26 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_common_arguments(parser, steps=2500, output="benchmarks/output/invariance")
     parser.add_argument("--final-episodes", type=int, default=5, help="episodes of the final evaluation")
+    parser.add_argument(
+        "--saved-runs",
+        type=Path,
+        default=None,
+        help="instead of training: score the saved models of another sweep's natural-video runs, e.g. "
+        "benchmarks/output/distractor_control/video (summary written there)",
+    )
     args = parser.parse_args()
+    if args.saved_runs is not None:
+        results = score_saved_runs(args.saved_runs)
+        text = summarize(results, list(METHOD_LABELS), f"Models of {args.saved_runs}, scored after training.")
+        print(text)
+        (args.saved_runs / "invariance_summary.md").write_text(text + "\n")
+        return
     if args.quick:
         args.seeds, args.steps, args.final_episodes = args.seeds[:1], 600, 1
         args.output = str(Path(args.output) / "quick")
-    import time
-
     start = time.perf_counter()
     results = run_sweep(make_specs(args), args.workers, report)
-    text = summarize(results, args, (time.perf_counter() - start) / 60)
+    text = summarize(results, args.methods, f"Sweep wall time {(time.perf_counter() - start) / 60:.1f} min.")
     print(text)
     output = Path(args.output)
     (output / "summary.md").write_text(text + "\n")

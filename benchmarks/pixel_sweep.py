@@ -9,7 +9,9 @@ objective differs:
 
 - ``dbcsac``: :class:`sb3_dbc.DBCSAC` (bisimulation loss, transition and reward models);
 - ``sac``: :class:`sb3_dbc.EncoderSAC` (the paper's "SAC" baseline: the critic alone trains the encoder);
-- ``reconstruction``: :class:`sb3_dbc.ReconstructionSAC` (the paper's autoencoder baseline).
+- ``reconstruction``: :class:`sb3_dbc.ReconstructionSAC` (the paper's autoencoder baseline);
+- ``dbcsac_robust`` (not run by default): DBCSAC with the robust-DBC guards of ``zoo_configs/dbcsac_robust.yml``
+  (intrinsic reward from the dynamics model's error, max-norm projection of the latents).
 """
 
 from __future__ import annotations
@@ -25,8 +27,17 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-METHOD_CLASSES = {"dbcsac": "DBCSAC", "sac": "EncoderSAC", "reconstruction": "ReconstructionSAC"}
-METHOD_LABELS = {"dbcsac": "DBCSAC", "sac": "SAC (same encoder)", "reconstruction": "reconstruction"}
+METHOD_CLASSES = {"dbcsac": "DBCSAC", "sac": "EncoderSAC", "reconstruction": "ReconstructionSAC", "dbcsac_robust": "DBCSAC"}
+METHOD_LABELS = {
+    "dbcsac": "DBCSAC",
+    "sac": "SAC (same encoder)",
+    "reconstruction": "reconstruction",
+    "dbcsac_robust": "DBCSAC, robust guards",
+}
+#: Constructor arguments of a method beyond its class's defaults (the values of zoo_configs/dbcsac_robust.yml).
+METHOD_KWARGS: dict[str, dict[str, Any]] = {"dbcsac_robust": {"intrinsic_reward_coef": 0.1, "latent_max_norm": 100.0}}
+#: The methods a sweep runs unless told otherwise: the paper's comparison.
+DEFAULT_METHODS = ("dbcsac", "sac", "reconstruction")
 
 #: CPU-scale hyperparameters shared by every method: the authors' values except the batch (128 -> 64), the MLP
 #: widths (1024 -> 256), the warm-up (1000 -> 500 steps) and the replay capacity (the whole run).
@@ -50,7 +61,7 @@ class RunSpec:
     :param folder: the run's output folder.
     :param env_kwargs: :func:`sb3_dbc.make_dmc_env` arguments of the training env (distractor included).
     :param eval_env_kwargs: merged over ``env_kwargs`` for the evaluation envs.
-    :param model_kwargs: constructor arguments of the method (over :data:`CPU_MODEL_KWARGS`).
+    :param model_kwargs: constructor arguments of the method (over :data:`CPU_MODEL_KWARGS` and :data:`METHOD_KWARGS`).
     :param eval_freq: agent steps between evaluations of the learning curve (0: none).
     :param eval_episodes: episodes per learning-curve evaluation.
     :param final_episodes: episodes of the final evaluation (deterministic policy, fresh env).
@@ -84,7 +95,7 @@ class RunSpec:
         return Path(self.folder).name
 
 
-def _limit_threads() -> None:
+def limit_threads() -> None:
     # One thread per worker: two workers on two cores beat two workers fighting over four threads.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MUJOCO_GL", "egl")
@@ -98,7 +109,7 @@ def _limit_threads() -> None:
 def make_model(spec: RunSpec, env: Any) -> Any:
     import sb3_dbc
 
-    kwargs = {**CPU_MODEL_KWARGS, **spec.model_kwargs}
+    kwargs = {**CPU_MODEL_KWARGS, **METHOD_KWARGS.get(spec.method, {}), **spec.model_kwargs}
     kwargs.setdefault("buffer_size", spec.steps)
     algo_class = getattr(sb3_dbc, METHOD_CLASSES[spec.method])
     return algo_class("CnnPolicy", env, seed=spec.seed, verbose=0, **kwargs)
@@ -106,7 +117,7 @@ def make_model(spec: RunSpec, env: Any) -> Any:
 
 def train_run(spec: RunSpec) -> dict[str, Any]:
     """Train one run, evaluate it and write ``<folder>/result.json``; return the result."""
-    _limit_threads()
+    limit_threads()
     import importlib
 
     from stable_baselines3.common.callbacks import EvalCallback
@@ -210,7 +221,7 @@ def mean_and_sem(values: Sequence[float]) -> tuple[float, float]:
 
 def add_common_arguments(parser: Any, steps: int, output: str) -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--methods", nargs="+", default=list(METHOD_CLASSES), choices=list(METHOD_CLASSES))
+    parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=list(METHOD_CLASSES))
     parser.add_argument("--steps", type=int, default=steps, help=f"agent steps per run (default {steps})")
     parser.add_argument("--image-size", type=int, default=32)
     parser.add_argument("--workers", type=int, default=2, help="runs trained at once (one torch thread each)")
