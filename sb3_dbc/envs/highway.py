@@ -76,7 +76,7 @@ from sb3_dbc.envs.dmc import (
     _check_int,
     _make_background,
 )
-from sb3_dbc.envs.wrappers import ActionRepeat, ChannelFrameStack
+from sb3_dbc.envs.wrappers import ActionRepeat, ChannelFrameStack, CompositedPixelObservation
 
 if TYPE_CHECKING:  # highway-env is optional: only for type hints
     from highway_env.envs.common.abstract import AbstractEnv
@@ -215,6 +215,9 @@ class HighwayCamera:
         untouched = np.all(frame == np.asarray(self.fill_colour, dtype=np.uint8), axis=-1)
         return untouched & ~self.road_mask()
 
+    def close(self) -> None:
+        """Nothing to release: the surfaces are plain pygame memory, and pygame itself belongs to highway-env."""
+
 
 class DrivingReward(gym.Wrapper):
     """The paper's CARLA reward and driving metrics, computed from highway-env's state each tick.
@@ -330,7 +333,7 @@ class DrivingReward(gym.Wrapper):
         return obs, reward, terminated, truncated, self._metrics(info, abs(float(steer)), max(0.0, -float(throttle)))
 
 
-class HighwayPixelObservation(gym.Wrapper):
+class HighwayPixelObservation(CompositedPixelObservation):
     """Replace the observation by a top-down frame with random vehicle colours and a distractor background.
 
     Each reset draws new colours for the other vehicles (and the ego with ``random_ego_color``), uniform
@@ -361,25 +364,15 @@ class HighwayPixelObservation(gym.Wrapper):
         random_vehicle_colors: bool = True,
         random_ego_color: bool = False,
     ) -> None:
-        super().__init__(env)
-        if background is not None and (background.height, background.width) != (camera.height, camera.width):
-            raise ValueError(
-                f"Background size {(background.height, background.width)} differs from the image size "
-                f"{(camera.height, camera.width)}."
-            )
+        super().__init__(env, camera, background)
         from highway_env.vehicle.graphics import VehicleGraphics
 
         self._lighten = VehicleGraphics.lighten
-        self.camera = camera
-        self.background = background
         self.random_vehicle_colors = bool(random_vehicle_colors)
         self.random_ego_color = bool(random_ego_color)
-        self.observation_space = spaces.Box(0, 255, shape=(3, camera.height, camera.width), dtype=np.uint8)
-        self.metadata = {**env.metadata, "render_modes": ["rgb_array"]}
         self._seed = seed
         self._first_reset = True
         self._rng = self._visual_rng(seed)
-        self._last_frame: np.ndarray | None = None
 
     @staticmethod
     def _visual_rng(seed: int | None) -> np.random.Generator:
@@ -401,13 +394,8 @@ class HighwayPixelObservation(gym.Wrapper):
                 # VehicleGraphics.get_color uses a vehicle's "color" attribute before its class colour.
                 vehicle.color = self._random_colour()
 
-    def _observe(self, background_frame: np.ndarray | None) -> np.ndarray:
-        frame = self.camera.render_rgb()
-        if background_frame is not None:
-            mask = self.camera.background_mask(frame)
-            np.copyto(frame, background_frame, where=mask[..., None])
-        self._last_frame = frame
-        return np.ascontiguousarray(frame.transpose(2, 0, 1))
+    def _background_mask(self, frame: np.ndarray) -> np.ndarray:
+        return self.camera.background_mask(frame)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         if seed is None and self._first_reset:
@@ -419,25 +407,6 @@ class HighwayPixelObservation(gym.Wrapper):
         self._paint_vehicles()
         background_frame = None if self.background is None else self.background.reset(self._rng)
         return self._observe(background_frame), info
-
-    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        background_frame = None if self.background is None else self.background.step()
-        return self._observe(background_frame), reward, terminated, truncated, info
-
-    def render(self) -> np.ndarray | None:
-        """Return the last observed frame as ``(H, W, 3)`` uint8 (for ``render_mode="rgb_array"``)."""
-        if self.render_mode != "rgb_array":
-            return None
-        if self._last_frame is None:
-            raise gym.error.ResetNeeded("Call reset() before render().")
-        return self._last_frame.copy()
-
-    def close(self) -> None:
-        if self.background is not None:
-            self.background.close()
-            self.background = None
-        super().close()
 
 
 def _check_number(name: str, value: Any, low: float, high: float, low_open: bool = False) -> float:

@@ -139,8 +139,71 @@ class CameraRender(gym.Wrapper):
         super().close()
 
 
-class DmcPixelObservation(gym.Wrapper):
-    """Replace the observation by a rendered frame, with an optional distractor background.
+class CompositedPixelObservation(gym.Wrapper):
+    """Base of the pixel-observation wrappers: one camera render per agent step, background pixels from a source.
+
+    A subclass gives the camera (``render_rgb() -> (H, W, 3) uint8``, ``close()``) and the background mask of a
+    rendered frame (:meth:`_background_mask`), and draws the source's first frame in its own :meth:`reset` (which
+    seeds what it needs, then returns :meth:`_observe`). Only masked pixels take the source's frame.
+
+    Observation: ``Box(0, 255, (3, H, W), uint8)``, channel-first. ``render()`` (for ``render_mode="rgb_array"``)
+    returns the last composited frame as ``(H, W, 3)``.
+
+    :param env: the environment the camera looks at.
+    :param camera: the camera to render with (owned by this wrapper afterwards: closed with it).
+    :param background: distractor source at the camera's size, or None for the plain background.
+    """
+
+    def __init__(self, env: gym.Env, camera: Any, background: BackgroundSource | None = None) -> None:
+        super().__init__(env)
+        if background is not None and (background.height, background.width) != (camera.height, camera.width):
+            raise ValueError(
+                f"Background size {(background.height, background.width)} differs from the image size "
+                f"{(camera.height, camera.width)}."
+            )
+        self.camera = camera
+        self.background = background
+        self.observation_space = spaces.Box(0, 255, shape=(3, camera.height, camera.width), dtype=np.uint8)
+        self.metadata = {**env.metadata, "render_modes": ["rgb_array"]}
+        self._last_frame: np.ndarray | None = None
+        self._closed = False
+
+    def _background_mask(self, frame: np.ndarray) -> np.ndarray:
+        """``(H, W)`` bool: the pixels of ``frame`` (just rendered) that the background source replaces."""
+        raise NotImplementedError
+
+    def _observe(self, background_frame: np.ndarray | None) -> np.ndarray:
+        frame = self.camera.render_rgb()
+        if background_frame is not None:
+            # (H, W, C) source with C = 1 (grey) or 3, broadcast over the RGB channels of the masked pixels.
+            np.copyto(frame, background_frame, where=self._background_mask(frame)[..., None])
+        self._last_frame = frame
+        return np.ascontiguousarray(frame.transpose(2, 0, 1))
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        background_frame = None if self.background is None else self.background.step()
+        return self._observe(background_frame), reward, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """Return the last observed frame as ``(H, W, 3)`` uint8 (for ``render_mode="rgb_array"``)."""
+        if self.render_mode != "rgb_array":
+            return None
+        if self._last_frame is None:
+            raise gym.error.ResetNeeded("Call reset() before render().")
+        return self._last_frame.copy()
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self.camera.close()
+            if self.background is not None:
+                self.background.close()
+            super().close()
+
+
+class DmcPixelObservation(CompositedPixelObservation):
+    """Replace the observation by a rendered dm-control frame, with an optional distractor background.
 
     Renders once per agent step (after :class:`ActionRepeat`, so not for every repeated action)
     with a persistent :class:`~sb3_dbc.envs.rendering.DmcCamera`. With a background source,
@@ -166,28 +229,11 @@ class DmcPixelObservation(gym.Wrapper):
         background: BackgroundSource | None = None,
         seed: int | None = None,
     ) -> None:
-        super().__init__(env)
-        if background is not None and (background.height, background.width) != (camera.height, camera.width):
-            raise ValueError(
-                f"Background size {(background.height, background.width)} differs from the image size "
-                f"{(camera.height, camera.width)}."
-            )
-        self.camera = camera
-        self.background = background
-        self.observation_space = spaces.Box(0, 255, shape=(3, camera.height, camera.width), dtype=np.uint8)
-        self.metadata = {**env.metadata, "render_modes": ["rgb_array"]}
+        super().__init__(env, camera, background)
         self._rng = np.random.default_rng(seed)
-        self._last_frame: np.ndarray | None = None
-        self._closed = False
 
-    def _observe(self, background_frame: np.ndarray | None) -> np.ndarray:
-        frame = self.camera.render_rgb()
-        if background_frame is not None:
-            mask = self.camera.background_mask()
-            # (H, W, C) source with C = 1 (grey) or 3, broadcast over the RGB channels of the masked pixels.
-            np.copyto(frame, background_frame, where=mask[..., None])
-        self._last_frame = frame
-        return np.ascontiguousarray(frame.transpose(2, 0, 1))
+    def _background_mask(self, frame: np.ndarray) -> np.ndarray:
+        return self.camera.background_mask()  # exact: a segmentation render of the same physics state
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
@@ -195,27 +241,6 @@ class DmcPixelObservation(gym.Wrapper):
             self._rng = np.random.default_rng(seed)
         background_frame = None if self.background is None else self.background.reset(self._rng)
         return self._observe(background_frame), info
-
-    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        background_frame = None if self.background is None else self.background.step()
-        return self._observe(background_frame), reward, terminated, truncated, info
-
-    def render(self) -> np.ndarray | None:
-        """Return the last observed frame as ``(H, W, 3)`` uint8 (for ``render_mode="rgb_array"``)."""
-        if self.render_mode != "rgb_array":
-            return None
-        if self._last_frame is None:
-            raise gym.error.ResetNeeded("Call reset() before render().")
-        return self._last_frame.copy()
-
-    def close(self) -> None:
-        if not self._closed:
-            self._closed = True
-            self.camera.close()
-            if self.background is not None:
-                self.background.close()
-            super().close()
 
 
 class ChannelFrameStack(gym.Wrapper):
