@@ -160,6 +160,17 @@ def summarize(results: list[dict[str, Any]], methods: list[str], note: str) -> s
                 lines.append(f"- {METHOD_LABELS[method]}: {ratios}")
         lowest = {name: min(summary, key=lambda method: summary[method][name][0]) for name in settings}
         lines += ["", "Lowest score: " + ", ".join(f"{name}: {METHOD_LABELS[method]}" for name, method in lowest.items())]
+    first = settings[0]
+    lines += [
+        "",
+        f"The score's two terms, {first}: mean L1 distance between latents of the same state under different "
+        "backgrounds / of different states under one background (mean over seeds):",
+    ]
+    for method in methods:
+        runs = [result["analysis"][first] for result in results if result["spec"]["method"] == method]
+        same = sum(run["same_state_distance"] for run in runs) / len(runs)
+        different = sum(run["different_state_distance"] for run in runs) / len(runs)
+        lines.append(f"- {METHOD_LABELS[method]}: same state {same:.1f}, different states {different:.1f}")
     return "\n".join(lines)
 
 
@@ -186,7 +197,10 @@ def main() -> None:
         args.output = str(Path(args.output) / "quick")
     start = time.perf_counter()
     results = run_sweep(make_specs(args), args.workers, report)
-    text = summarize(results, args.methods, f"Sweep wall time {(time.perf_counter() - start) / 60:.1f} min.")
+    run_minutes = sum(result["seconds"] for result in results) / 60
+    wall_minutes = (time.perf_counter() - start) / 60
+    note = f"{run_minutes:.1f} min of run time over {len(results)} runs; this call's wall time {wall_minutes:.1f} min."
+    text = summarize(results, args.methods, note)
     print(text)
     output = Path(args.output)
     (output / "summary.md").write_text(text + "\n")
