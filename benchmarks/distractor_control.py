@@ -12,7 +12,7 @@ the final return per (setting, method), each method's ratio to SAC (the same enc
 and each method's return under a distractor as a fraction of its own distraction-free return.
 
 Run: ``python benchmarks/distractor_control.py`` (3 settings x 3 methods x 3 seeds x 4000 agent steps at 32x32:
-about 75 min on an idle 2-core machine with 2 workers); ``--quick`` for a smoke run. Results land in
+62 min measured on a 2-core machine with 2 workers, see docs/results.md); ``--quick`` for a smoke run. Results land in
 ``benchmarks/output/distractor_control/`` (one folder per run with SB3's ``evaluations.npz``,
 ``learning_curves.png``, ``summary.md``, ``summary.json``); a rerun reuses finished runs.
 """

@@ -15,8 +15,8 @@ The paper's claim (Sections 1 and 6, Figure 6): DBC's encoder is the one that ig
 backgrounds, so its score should be clearly the lowest. The summary prints each method's mean +- standard error
 over seeds and its ratio to SAC's (the same encoder trained by the critic alone).
 
-Run: ``python benchmarks/invariance.py`` (3 seeds x 3 methods x 2500 agent steps at 32x32, action repeat 4: about
-15 min on an idle 2-core machine with 2 workers); ``--quick`` for a smoke run. Results land in
+Run: ``python benchmarks/invariance.py`` (3 seeds x 3 methods x 2500 agent steps at 32x32, action repeat 4: 20 min
+measured on a busy 2-core machine with 2 workers, see docs/results.md); ``--quick`` for a smoke run. Results land in
 ``benchmarks/output/invariance/`` (one folder per run, ``summary.md``, ``summary.json``); a rerun reuses finished
 runs.
 """
