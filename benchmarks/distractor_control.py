@@ -6,7 +6,8 @@ same agent-step budget on the same seeds with the CPU-scale hyperparameters of `
 action repeat 8), is evaluated every ``--eval-freq`` agent steps on an env of the same setting (learning curves)
 and, at the end, on ``--final-episodes`` episodes of a fresh env with the deterministic policy (final return).
 
-The paper's claim (Figures 4-5): with distractors, reconstruction degrades most, SAC's critic-trained encoder
+The paper's claim (the DMC results figure ``fig:main_dmc_results`` and the appendix figures per setting):
+with distractors, reconstruction degrades most, SAC's critic-trained encoder
 degrades, and DBC keeps close to its distraction-free return. The summary prints the mean and standard error of
 the final return per (setting, method), each method's ratio to SAC (the same encoder trained by the critic alone)
 and each method's return under a distractor as a fraction of its own distraction-free return.

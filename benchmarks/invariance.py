@@ -11,7 +11,8 @@ ignored) on backgrounds it never saw:
 - ``ideal gas``: the simple distractor (moving discs), never seen in training;
 - ``train video`` (for reference): the training photographs.
 
-The paper's claim (Sections 1 and 6, Figure 6): DBC's encoder is the one that ignores task-irrelevant
+The paper's claim (its introduction and the t-SNE figure, ``fig:embedding_viz`` in the source):
+DBC's encoder is the one that ignores task-irrelevant
 backgrounds, so its score should be clearly the lowest. The summary prints each method's mean +- standard error
 over seeds and its ratio to SAC's (the same encoder trained by the critic alone).
 
