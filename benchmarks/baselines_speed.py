@@ -8,35 +8,16 @@ load changes on a shared machine hit them alike; quote the ratio of medians to D
 Run: ``python benchmarks/baselines_speed.py`` (``--quick`` for a smaller smoke run).
 """
 
-import argparse
-
 import numpy as np
-import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import configure
-from update_speed import ShapesOnlyEnv, fill_buffer, print_timings, time_train_steps
+from update_speed import ShapesOnlyEnv, fill_buffer, parse_timing_arguments, print_timings, time_train_steps
 
 from sb3_dbc import DBCSAC, CastroBisimSAC, ContrastiveSAC, DeepMDPSAC, EncoderSAC, ReconstructionSAC
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--batch-size", type=int, default=128)
-    parser.add_argument("--image-size", type=int, default=84)
-    parser.add_argument("--channels", type=int, default=9, help="3 RGB frames stacked")
-    parser.add_argument("--action-dim", type=int, default=6)
-    parser.add_argument("--hidden", type=int, default=1024, help="actor/critic MLP width")
-    parser.add_argument("--steps", type=int, default=3, help="timed gradient steps per contender and round")
-    parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--transitions", type=int, default=400, help="random transitions in the replay buffer")
-    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)")
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument("--quick", action="store_true", help="smoke run: 48x48 images, 2 rounds of 2 steps")
-    args = parser.parse_args()
-    if args.quick:
-        args.image_size, args.rounds, args.steps, args.transitions = 48, 2, 2, 200
-    if args.threads is not None:
-        th.set_num_threads(args.threads)
+    args = parse_timing_arguments(__doc__, steps=3, transitions=400)
 
     env = ShapesOnlyEnv(args.channels, args.image_size, args.action_dim)
     common = dict(

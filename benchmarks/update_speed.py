@@ -13,6 +13,8 @@ import argparse
 import platform
 import statistics
 import time
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -49,25 +51,40 @@ def fill_buffer(buffer: ReplayBuffer, n: int, rng: np.random.Generator) -> None:
     buffer.pos = n
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+def parse_timing_arguments(
+    description: str, steps: int, transitions: int, extra: Callable[[argparse.ArgumentParser], Any] = lambda _: None
+) -> argparse.Namespace:
+    """Parse the arguments every update-timing benchmark takes (shapes, rounds, threads, device, ``--quick``)."""
+    parser = argparse.ArgumentParser(description=description, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--batch-size", type=int, default=128)
     parser.add_argument("--image-size", type=int, default=84)
     parser.add_argument("--channels", type=int, default=9, help="3 RGB frames stacked")
     parser.add_argument("--action-dim", type=int, default=6)
     parser.add_argument("--hidden", type=int, default=1024, help="DBCSAC actor/critic MLP width")
-    parser.add_argument("--steps", type=int, default=5, help="timed gradient steps per contender and round")
+    parser.add_argument("--steps", type=int, default=steps, help="timed gradient steps per contender and round")
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--transitions", type=int, default=600, help="random transitions in the replay buffer")
+    parser.add_argument("--transitions", type=int, default=transitions, help="random transitions in the replay buffer")
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)")
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--sac-hidden", type=int, default=None, help="also time SB3 SAC with this MLP width")
     parser.add_argument("--quick", action="store_true", help="smoke run: 48x48 images, 2 rounds of 2 steps")
+    extra(parser)
     args = parser.parse_args()
     if args.quick:
         args.image_size, args.rounds, args.steps, args.transitions = 48, 2, 2, 200
     if args.threads is not None:
         th.set_num_threads(args.threads)
+    return args
+
+
+def main() -> None:
+    args = parse_timing_arguments(
+        __doc__,
+        steps=5,
+        transitions=600,
+        extra=lambda parser: parser.add_argument(
+            "--sac-hidden", type=int, default=None, help="also time SB3 SAC with this MLP width"
+        ),
+    )
 
     env = ShapesOnlyEnv(args.channels, args.image_size, args.action_dim)
     common = dict(
