@@ -55,18 +55,40 @@ class BisimulationObjective(AuxiliaryObjective):
         self.reward_decoder = RewardDecoder(latent_dim, hidden_dim)
 
     def forward(self, batch: LatentBatch) -> dict[str, th.Tensor]:
-        z, actions, rewards = batch.z, batch.actions, batch.rewards
-        # One dynamics forward serves all three terms: (B, Z), or (E, B, Z) for an ensemble.
-        mu, sigma = self.transition_model(z, actions)
-        transition = transition_loss(mu, sigma, batch.next_z)
-        reward = reward_loss(self.reward_decoder(self.transition_model.sample(mu, sigma)), rewards)
+        mu, sigma, transition, reward = self._dynamics_losses(batch)
+        bisim, metrics = self._bisimulation_term(batch, mu, sigma)
+        loss = self.bisim_coef * bisim + transition + reward
+        return {
+            "loss": loss,
+            "bisim_loss": bisim.detach(),
+            "transition_loss": transition.detach(),
+            "reward_loss": reward.detach(),
+            **metrics,
+        }
 
-        # Bisimulation: pairs (i, perm(i)); the dynamics target carries no gradient (zbar in Eq. 4).
-        perm = th.randperm(z.shape[0], device=z.device)
-        mu_bar, sigma_bar = mu.detach(), sigma.detach()
+    def _dynamics_losses(self, batch: LatentBatch) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
+        """The dynamics prediction ``(mu, sigma)`` (``(B, Z)``, or ``(E, B, Z)`` for an ensemble; one forward serves
+        every term) and the transition and reward losses."""
+        mu, sigma = self.transition_model(batch.z, batch.actions)
+        transition = transition_loss(mu, sigma, batch.next_z)
+        reward = reward_loss(self.reward_decoder(self.transition_model.sample(mu, sigma)), batch.rewards)
+        return mu, sigma, transition, reward
+
+    def _bisimulation_term(
+        self, batch: LatentBatch, mu: th.Tensor, sigma: th.Tensor
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        """``J`` over the pairs (i, perm(i)) and extra metrics to log (none here)."""
+        perm = th.randperm(batch.z.shape[0], device=batch.z.device)
+        # The dynamics target carries no gradient (zbar in Eq. 4).
+        return self._dbc_bisimulation(batch.z, batch.rewards, mu.detach(), sigma.detach(), perm), {}
+
+    def _dbc_bisimulation(
+        self, z: th.Tensor, rewards: th.Tensor, mu_bar: th.Tensor, sigma_bar: th.Tensor, perm: th.Tensor
+    ) -> th.Tensor:
+        """DBC's loss with the (detached) dynamics prediction in the W2 target, averaged over ensemble members."""
         if mu_bar.ndim == 2:
             mu_bar, sigma_bar = mu_bar.unsqueeze(0), sigma_bar.unsqueeze(0)
-        bisim = th.stack(
+        return th.stack(
             [
                 bisimulation_loss(
                     z, z[perm], rewards, rewards[perm], m, s, m[perm], s[perm], self.discount, self.bisim_distance
@@ -74,11 +96,3 @@ class BisimulationObjective(AuxiliaryObjective):
                 for m, s in zip(mu_bar, sigma_bar, strict=True)
             ]
         ).mean()
-
-        loss = self.bisim_coef * bisim + transition + reward
-        return {
-            "loss": loss,
-            "bisim_loss": bisim.detach(),
-            "transition_loss": transition.detach(),
-            "reward_loss": reward.detach(),
-        }

@@ -6,7 +6,7 @@ See :mod:`sb3_dbc.objectives.distances` for the distances and the papers.
 import torch as th
 from gymnasium import spaces
 
-from sb3_dbc.losses import BISIM_DISTANCES, bisimulation_loss, reward_loss, transition_loss
+from sb3_dbc.losses import BISIM_DISTANCES
 from sb3_dbc.objectives.base import LatentBatch
 from sb3_dbc.objectives.bisim import BisimulationObjective
 from sb3_dbc.objectives.distances import max_norm_project, mico_loss, prediction_error, simsr_loss
@@ -91,58 +91,25 @@ class BisimulationVariantObjective(BisimulationObjective):
             return z
         return max_norm_project(z, self.latent_max_norm, ord=2 if self.bisim_distance == "mico" else 1)
 
-    def forward(self, batch: LatentBatch) -> dict[str, th.Tensor]:
-        z, actions, rewards = batch.z, batch.actions, batch.rewards
-        mu, sigma = self.transition_model(z, actions)  # (B, Z), or (E, B, Z) for an ensemble
-        transition = transition_loss(mu, sigma, batch.next_z)
-        reward = reward_loss(self.reward_decoder(self.transition_model.sample(mu, sigma)), rewards)
+    def _bisimulation_term(
+        self, batch: LatentBatch, mu: th.Tensor, sigma: th.Tensor
+    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
+        rewards = batch.rewards
         metrics: dict[str, th.Tensor] = {}
-
-        bisim_rewards = rewards
         if self.intrinsic_reward_coef > 0:
             intrinsic = prediction_error(mu.detach(), batch.next_z).reshape(rewards.shape)
-            bisim_rewards = rewards + self.intrinsic_reward_coef * intrinsic
+            rewards = rewards + self.intrinsic_reward_coef * intrinsic
             metrics["intrinsic_reward"] = intrinsic.mean()
 
-        perm = th.randperm(z.shape[0], device=z.device)
-        z_bisim = self._project(z)
+        perm = th.randperm(batch.z.shape[0], device=batch.z.device)
+        z = self._project(batch.z)
         if self.bisim_distance in ("mico", "simsr"):
             next_z = self._project(batch.target_next_z.detach())
             pair_loss = mico_loss if self.bisim_distance == "mico" else simsr_loss
             scale = self.mico_beta if self.bisim_distance == "mico" else self.simsr_reward_scale
-            bisim = pair_loss(
-                z_bisim, z_bisim[perm], bisim_rewards, bisim_rewards[perm], next_z, next_z[perm], self.discount, scale
-            )
-        else:
-            mu_bar, sigma_bar = self._project(mu.detach()), sigma.detach()  # zbar: no gradient through the target
-            if mu_bar.ndim == 2:
-                mu_bar, sigma_bar = mu_bar.unsqueeze(0), sigma_bar.unsqueeze(0)
-            bisim = th.stack(
-                [
-                    bisimulation_loss(
-                        z_bisim,
-                        z_bisim[perm],
-                        bisim_rewards,
-                        bisim_rewards[perm],
-                        m,
-                        s,
-                        m[perm],
-                        s[perm],
-                        self.discount,
-                        self.bisim_distance,
-                    )
-                    for m, s in zip(mu_bar, sigma_bar, strict=True)
-                ]
-            ).mean()
-
-        loss = self.bisim_coef * bisim + transition + reward
-        return {
-            "loss": loss,
-            "bisim_loss": bisim.detach(),
-            "transition_loss": transition.detach(),
-            "reward_loss": reward.detach(),
-            **metrics,
-        }
+            return pair_loss(z, z[perm], rewards, rewards[perm], next_z, next_z[perm], self.discount, scale), metrics
+        # zbar: no gradient through the target
+        return self._dbc_bisimulation(z, rewards, self._project(mu.detach()), sigma.detach(), perm), metrics
 
 
 def check_variant_arguments(
