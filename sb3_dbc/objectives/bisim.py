@@ -3,7 +3,7 @@
 import torch as th
 from gymnasium import spaces
 
-from sb3_dbc.common.torch_layers import TRANSITION_MODELS, RewardDecoder, make_transition_model
+from sb3_dbc.common.torch_layers import RewardDecoder, make_transition_model
 from sb3_dbc.losses import BISIM_DISTANCES, bisimulation_loss, reward_loss, transition_loss
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
 
@@ -42,8 +42,6 @@ class BisimulationObjective(AuxiliaryObjective):
         hidden_dim: int = 512,
     ) -> None:
         super().__init__(latent_dim, action_space)
-        if transition_model not in TRANSITION_MODELS:
-            raise ValueError(f"Unknown transition_model {transition_model!r}; accepted: {', '.join(TRANSITION_MODELS)}")
         if bisim_distance not in BISIM_DISTANCES:
             raise ValueError(f"Unknown bisim_distance {bisim_distance!r}; accepted: {', '.join(BISIM_DISTANCES)}")
         if bisim_coef < 0:

@@ -3,7 +3,7 @@
 import torch as th
 from gymnasium import spaces
 
-from sb3_dbc.common.torch_layers import TRANSITION_MODELS, RewardDecoder, make_transition_model
+from sb3_dbc.common.torch_layers import RewardDecoder, make_transition_model
 from sb3_dbc.losses import reward_loss, transition_loss
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
 
@@ -45,8 +45,6 @@ class DeepMDPObjective(AuxiliaryObjective):
         hidden_dim: int = 512,
     ) -> None:
         super().__init__(latent_dim, action_space)
-        if transition_model not in TRANSITION_MODELS:
-            raise ValueError(f"Unknown transition_model {transition_model!r}; accepted: {', '.join(TRANSITION_MODELS)}")
         if reward_input not in REWARD_INPUTS:
             raise ValueError(f"Unknown reward_input {reward_input!r}; accepted: {', '.join(REWARD_INPUTS)}")
         self.reward_input = reward_input
