@@ -14,7 +14,6 @@ from sb3_dbc.analysis import (  # noqa: E402
     latent_tsne,
     transfer_encoder,
 )
-from sb3_dbc.baselines import BisimVariantSAC as BisimVariantSAC  # noqa: E402  (removed; raises, naming DBCSAC's options)
 from sb3_dbc.baselines import (  # noqa: E402
     CastroBisimSAC,
     ContrastiveSAC,
@@ -26,6 +25,7 @@ from sb3_dbc.buffers import FrameStackReplayBuffer  # noqa: E402
 from sb3_dbc.common.torch_layers import DBCEncoder  # noqa: E402
 from sb3_dbc.dbc import DBCSAC  # noqa: E402
 from sb3_dbc.envs import make_dmc_env, make_highway_env, split_video_files  # noqa: E402  (also registers the sb3_dbc/... env ids)
+from sb3_dbc.objective_sac import ObjectiveSAC  # noqa: E402
 from sb3_dbc.version import __version__  # noqa: E402
 
 __all__ = [
@@ -36,6 +36,7 @@ __all__ = [
     "DeepMDPSAC",
     "EncoderSAC",
     "FrameStackReplayBuffer",
+    "ObjectiveSAC",
     "ReconstructionSAC",
     "__version__",
     "distractor_gallery",

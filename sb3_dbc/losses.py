@@ -19,7 +19,7 @@ from torch.nn import functional as F
 BISIM_DISTANCES = ("l1", "smooth_l1_per_dim")
 
 
-def _safe_sqrt(x: th.Tensor) -> th.Tensor:
+def safe_sqrt(x: th.Tensor) -> th.Tensor:
     """Exact square root of a non-negative tensor whose gradient is 0 (not inf/NaN) where ``x == 0``.
 
     A pair compared with itself (a permutation can map ``i`` to ``i``) has a zero W2 distance; plain
@@ -52,7 +52,7 @@ def gaussian_w2_per_dim(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, si
     _check_pairs("gaussian_w2_per_dim(sigma)", sigma_i, sigma_j)
     if mu_i.shape != sigma_i.shape:
         raise ValueError(f"gaussian_w2_per_dim: mu {tuple(mu_i.shape)} and sigma {tuple(sigma_i.shape)} shapes differ")
-    return _safe_sqrt((mu_i - mu_j).pow(2) + (sigma_i - sigma_j).pow(2))
+    return safe_sqrt((mu_i - mu_j).pow(2) + (sigma_i - sigma_j).pow(2))
 
 
 def gaussian_w2(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, sigma_j: th.Tensor) -> th.Tensor:
@@ -71,7 +71,7 @@ def gaussian_w2(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, sigma_j: t
     _check_pairs("gaussian_w2(sigma)", sigma_i, sigma_j)
     if mu_i.shape != sigma_i.shape:
         raise ValueError(f"gaussian_w2: mu {tuple(mu_i.shape)} and sigma {tuple(sigma_i.shape)} shapes differ")
-    return _safe_sqrt(((mu_i - mu_j).pow(2) + (sigma_i - sigma_j).pow(2)).sum(dim=-1))
+    return safe_sqrt(((mu_i - mu_j).pow(2) + (sigma_i - sigma_j).pow(2)).sum(dim=-1))
 
 
 def batch_discount(discount: float | th.Tensor, like: th.Tensor) -> th.Tensor:

@@ -1,4 +1,4 @@
-"""Networks of Deep Bisimulation for Control: encoders (SB3 features extractors), latent dynamics, reward decoder.
+"""The encoders of every method (SB3 features extractors) and their initialisation.
 
 Encoders are split into a ``trunk`` (the convolutions, for pixels) and a ``head`` (Linear + LayerNorm, optional
 tanh). DBC shares one trunk between the critic and the actor but gives each its own head, and the actor only
@@ -8,20 +8,13 @@ sees the trunk output detached; the split lets the algorithm run the trunk once 
 from abc import abstractmethod
 
 import gymnasium as gym
-import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_image_space
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-#: Accepted values of ``transition_model``.
-TRANSITION_MODELS = ("probabilistic", "deterministic", "ensemble")
-
-
-def _check_positive_int(name: str, value: object, minimum: int = 1) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+from sb3_dbc.common.checks import check_int
 
 
 class LatentHead(nn.Sequential):
@@ -51,7 +44,7 @@ class SplitFeaturesExtractor(BaseFeaturesExtractor):
     head: nn.Module
 
     def __init__(self, observation_space: gym.Space, features_dim: int) -> None:
-        _check_positive_int("features_dim", features_dim)
+        check_int("features_dim", features_dim, 1)
         super().__init__(observation_space, features_dim)
 
     @property
@@ -129,8 +122,8 @@ class DBCEncoder(SplitFeaturesExtractor):
                 f"(channels, height, width), dtype uint8, values in [0, 255]; got {observation_space}. "
                 "Use 'MlpPolicy' for state vectors, or pass normalize_images=False for already-scaled float images."
             )
-        _check_positive_int("num_filters", num_filters)
-        _check_positive_int("num_layers", num_layers)
+        check_int("num_filters", num_filters, 1)
+        check_int("num_layers", num_layers, 1)
         n_channels, height, width = observation_space.shape
         # Output side after the stride-2 conv, then each stride-1 3x3 conv removes 2 pixels.
         out_h, out_w = (height - 3) // 2 + 1 - 2 * (num_layers - 1), (width - 3) // 2 + 1 - 2 * (num_layers - 1)
@@ -183,7 +176,7 @@ class DBCMlpEncoder(SplitFeaturesExtractor):
         if not isinstance(observation_space, spaces.Box):
             raise ValueError(f"DBCMlpEncoder needs a Box observation space, got {observation_space}")
         for size in hidden_sizes:
-            _check_positive_int("hidden_sizes entries", size)
+            check_int("hidden_sizes entries", size, 1)
         super().__init__(observation_space, features_dim)
         self.use_tanh = use_tanh
         layers: list[nn.Module] = [nn.Flatten()]
@@ -218,120 +211,15 @@ class DetachedTrunkExtractor(BaseFeaturesExtractor):
         return self.head(self.trunk(observations).detach())
 
 
-# ---------------------------------------------------------------------------------------------------------------
-# Latent dynamics and reward decoder
-# ---------------------------------------------------------------------------------------------------------------
-
-
-class TransitionModel(nn.Module):
-    """Latent dynamics ``P(z' | z, a)``: Linear(Z + A, hidden) -> LayerNorm -> ReLU, then a mean head
-    (the absolute next latent) and, if probabilistic, a standard-deviation head
-    ``sigma = min_sigma + (max_sigma - min_sigma) * sigmoid(.)``. A deterministic model returns ``sigma = 1``
-    (its NLL is half the MSE; the W2 between two unit-sigma Gaussians is the distance of their means).
-
-    :param latent_dim: Z
-    :param action_dim: A
-    :param hidden_dim: hidden width (512 in the authors' code)
-    :param probabilistic: predict a standard deviation
-    :param min_sigma: lower bound of sigma
-    :param max_sigma: upper bound of sigma
-    """
-
-    def __init__(
-        self,
-        latent_dim: int,
-        action_dim: int,
-        hidden_dim: int = 512,
-        probabilistic: bool = True,
-        min_sigma: float = 1e-4,
-        max_sigma: float = 10.0,
-    ) -> None:
-        super().__init__()
-        if not 0 < min_sigma <= max_sigma:
-            raise ValueError(f"need 0 < min_sigma <= max_sigma, got min_sigma={min_sigma}, max_sigma={max_sigma}")
-        self.probabilistic = probabilistic
-        self.min_sigma, self.max_sigma = min_sigma, max_sigma
-        self.body = nn.Sequential(nn.Linear(latent_dim + action_dim, hidden_dim), nn.LayerNorm(hidden_dim), nn.ReLU())
-        self.mu = nn.Linear(hidden_dim, latent_dim)
-        self.sigma = nn.Linear(hidden_dim, latent_dim) if probabilistic else None
-
-    def forward(self, z: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """:return: ``(mu, sigma)``, each of shape (B, Z)"""
-        x = self.body(th.cat([z, actions], dim=1))
-        mu = self.mu(x)
-        if self.sigma is None:
-            return mu, th.ones_like(mu)
-        return mu, self.min_sigma + (self.max_sigma - self.min_sigma) * th.sigmoid(self.sigma(x))
-
-    def sample(self, mu: th.Tensor, sigma: th.Tensor) -> th.Tensor:
-        """A reparameterised sample from this model's prediction (the mean for a deterministic model)."""
-        if not self.probabilistic:
-            return mu
-        return mu + sigma * th.randn_like(sigma)
-
-
-class EnsembleTransitionModel(nn.Module):
-    """Several probabilistic :class:`TransitionModel` members (an ``nn.ModuleList``, so they are saved).
-
-    ``forward`` stacks every member's prediction (all members are trained on every batch, and the bisimulation
-    target is averaged over members); ``sample`` draws from one member picked at random, as in the authors' code.
-
-    :param latent_dim: Z
-    :param action_dim: A
-    :param ensemble_size: number of members E
-    :param hidden_dim: hidden width of each member
-    """
-
-    probabilistic = True
-
-    def __init__(self, latent_dim: int, action_dim: int, ensemble_size: int = 5, hidden_dim: int = 512) -> None:
-        super().__init__()
-        _check_positive_int("ensemble_size", ensemble_size)
-        self.members = nn.ModuleList(TransitionModel(latent_dim, action_dim, hidden_dim) for _ in range(ensemble_size))
-
-    def forward(self, z: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-        """:return: ``(mu, sigma)``, each of shape (E, B, Z)"""
-        mus, sigmas = zip(*(member(z, actions) for member in self.members), strict=True)
-        return th.stack(mus), th.stack(sigmas)
-
-    def sample(self, mu: th.Tensor, sigma: th.Tensor) -> th.Tensor:
-        """Sample from the prediction of one member, drawn uniformly (torch's RNG, so seeding applies)."""
-        k = int(th.randint(len(self.members), (1,)).item())
-        return mu[k] + sigma[k] * th.randn_like(sigma[k])
-
-
-def make_transition_model(
-    kind: str, latent_dim: int, action_dim: int, ensemble_size: int = 5, hidden_dim: int = 512
-) -> TransitionModel | EnsembleTransitionModel:
-    """Build the dynamics head named by ``kind`` (one of :data:`TRANSITION_MODELS`)."""
-    if kind == "probabilistic":
-        return TransitionModel(latent_dim, action_dim, hidden_dim, probabilistic=True)
-    if kind == "deterministic":
-        return TransitionModel(latent_dim, action_dim, hidden_dim, probabilistic=False)
-    if kind == "ensemble":
-        return EnsembleTransitionModel(latent_dim, action_dim, ensemble_size, hidden_dim)
-    raise ValueError(f"Unknown transition_model {kind!r}; accepted: {', '.join(TRANSITION_MODELS)}")
-
-
-class RewardDecoder(nn.Sequential):
-    """Reward from a latent: Linear(Z, hidden) -> LayerNorm -> ReLU -> Linear(hidden, 1).
-
-    :param latent_dim: Z
-    :param hidden_dim: hidden width (512 in the authors' code)
-    """
-
-    def __init__(self, latent_dim: int, hidden_dim: int = 512) -> None:
-        super().__init__(nn.Linear(latent_dim, hidden_dim), nn.LayerNorm(hidden_dim), nn.ReLU(), nn.Linear(hidden_dim, 1))
-
-
 def orthogonal_init(module: nn.Module) -> None:
     """The SAC-AE / DBC initialisation (apply with ``net.apply``): orthogonal Linear weights, delta-orthogonal
-    conv kernels (an orthogonal matrix with ReLU gain at the kernel centre, zeros elsewhere), zero biases."""
+    kernels for square convolutions and transposed convolutions (an orthogonal matrix with ReLU gain at the kernel
+    centre, zeros elsewhere), zero biases."""
     if isinstance(module, nn.Linear):
         nn.init.orthogonal_(module.weight)
         if module.bias is not None:
             nn.init.zeros_(module.bias)
-    elif isinstance(module, nn.Conv2d) and module.kernel_size[0] == module.kernel_size[1]:
+    elif isinstance(module, (nn.Conv2d, nn.ConvTranspose2d)) and module.kernel_size[0] == module.kernel_size[1]:
         with th.no_grad():
             module.weight.zero_()
             mid = module.kernel_size[0] // 2

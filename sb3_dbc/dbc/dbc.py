@@ -1,92 +1,36 @@
 """DBCSAC: Soft Actor-Critic with the Deep Bisimulation for Control encoder objective."""
 
-import inspect
-from collections import defaultdict
-from typing import Any, ClassVar, TypeVar
+from typing import Any
 
-import torch as th
-from stable_baselines3 import SAC
-from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.noise import ActionNoise
-from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.preprocessing import is_image_space
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, ReplayBufferSamples, Schedule
-from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
-from torch.nn import functional as F
+from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_dbc.dbc._checks import check_arguments
-from sb3_dbc.dbc.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy
-from sb3_dbc.losses import BISIM_DISTANCES
-from sb3_dbc.objectives import BisimulationObjective, LatentBatch
-from sb3_dbc.objectives.variants import BisimulationVariantObjective
-
-SelfDBCSAC = TypeVar("SelfDBCSAC", bound="DBCSAC")
+from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objectives import BisimulationObjective
 
 
-class DBCSAC(SAC):
+class DBCSAC(ObjectiveSAC):
     """Deep Bisimulation for Control on top of SB3's SAC.
 
     Paper: Zhang, McAllister, Calandra, Gal, Levine, "Learning Invariant Representations for Reinforcement
     Learning without Reconstruction", ICLR 2021, https://arxiv.org/abs/2006.10742
 
-    One gradient step (a global counter ``_n_updates`` drives every schedule, across ``train()`` calls):
-
-    1. critic: soft TD loss on the encoder latent; the critic optimizer steps the Q heads and the encoder;
-    2. encoder + dynamics: ``bisim_coef * J(phi) + transition NLL + reward MSE``; the encoder optimizer and the
-       dynamics optimizer step;
-    3. every ``actor_update_freq`` updates: actor and entropy coefficient, on detached trunk features;
-    4. every ``target_update_interval`` updates: Q heads -> target with ``tau``, encoder -> target encoder with
-       ``encoder_tau``, and the auxiliary objective's own targets (:meth:`AuxiliaryObjective.update_targets`).
-
-    An auxiliary loss without gradient (no auxiliary objective, as in :class:`~sb3_dbc.EncoderSAC`) skips step 2's
-    backward pass and optimizer steps.
-
-    The bisimulation term ``J(phi)`` is DBC's by default (:class:`~sb3_dbc.objectives.BisimulationObjective`).
-    Later variants are options (then :class:`~sb3_dbc.objectives.variants.BisimulationVariantObjective` is
-    trained; the transition and reward losses stay DBC's): MICo's distance (``bisim_distance="mico"``, Castro et
-    al. 2021), SimSR's cosine distance (``"simsr"``, Zang et al. 2022), both with the target encoder's latents of
-    the sampled next observations in the target; and the robust-DBC guards (Kemertas & Aumentado-Armstrong 2021),
-    ``latent_max_norm`` and ``intrinsic_reward_coef``.
-
-    ``update_order="sequential"`` evaluates every loss at the parameters the authors' code uses (three conv passes
-    over the observations and three over the next observations per update). ``"fused"`` (default) makes one conv
-    pass over the observations (with gradient) and two over the next observations (online and target encoder, no
-    gradient), and takes both the critic and the auxiliary gradient from the one forward pass, kept apart for their
-    own optimizers: the auxiliary gradient and its transition target then come from the pre-critic-step encoder,
-    and the actor reads the pre-step conv features (its heads are current). Losses, gradient routing, optimizers
-    and schedule are the same.
+    :class:`~sb3_dbc.ObjectiveSAC` (one encoder shared by critic and actor, the actor on detached features, a target
+    encoder) training :class:`~sb3_dbc.objectives.BisimulationObjective`: ``bisim_coef * J(phi) + transition NLL +
+    reward MSE``, with J DBC's bisimulation loss by default. Later distances are options: MICo
+    (``bisim_distance="mico"``, Castro et al. 2021) and SimSR (``"simsr"``, Zang et al. 2022), which compare the target
+    encoder's latents of the sampled next observations, and the robust-DBC guards (Kemertas & Aumentado-Armstrong
+    2021), ``latent_max_norm`` and ``intrinsic_reward_coef``.
 
     :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.DBCEncoder`), ``"MlpPolicy"`` (state vectors), or a class
-    :param env: the environment (Box actions)
-    :param learning_rate: default learning rate of every network (float or schedule)
-    :param buffer_size: replay capacity
-    :param learning_starts: random steps before learning
-    :param batch_size: minibatch size (>= 2: the bisimulation loss compares pairs)
-    :param tau: Polyak rate of the target Q heads (the authors' ``critic_tau``)
-    :param gamma: discount (also the bisimulation discount)
-    :param train_freq: update every ``train_freq`` steps (or ``(n, "episode")``)
-    :param gradient_steps: gradient steps per rollout (-1: as many as environment steps)
-    :param action_noise: action noise
-    :param replay_buffer_class: replay buffer class; ``None`` picks ``FrameStackReplayBuffer`` for image
-        observations from an env that exposes ``frame_channels`` and ``num_stack`` (see :func:`sb3_dbc.make_dmc_env`),
-        else SB3's choice
-    :param replay_buffer_kwargs: replay buffer keyword arguments
-    :param optimize_memory_usage: SB3's memory-efficient replay buffer variant
-    :param n_steps: n-step returns (SB3 meaning)
-    :param ent_coef: entropy coefficient, ``"auto_<init>"`` to learn it (init 0.1 as in the authors' code)
-    :param target_update_interval: update the targets every this many gradient steps (global count)
-    :param target_entropy: target entropy (``"auto"``: ``-dim(A)``)
-    :param use_sde: gSDE exploration
-    :param sde_sample_freq: gSDE noise resampling frequency
-    :param use_sde_at_warmup: gSDE during warm-up
-    :param encoder_tau: Polyak rate of the target encoder
-    :param actor_update_freq: update the actor and entropy coefficient every this many gradient steps
+    :param env: the environment (Box observations and actions)
+    :param args: :class:`~sb3_dbc.ObjectiveSAC`'s positional arguments after ``env`` (``learning_rate``, ...)
     :param bisim_coef: weight of the bisimulation loss (>= 0)
-    :param bisim_distance: latent distance of the bisimulation loss: ``"smooth_l1_per_dim"`` (authors' code),
-        ``"l1"`` (paper, Eq. 4), ``"mico"`` (MICo: ``(||x||^2 + ||y||^2) / 2 + mico_beta * angle(x, y)``) or
-        ``"simsr"`` (SimSR: ``1 - cos(x, y)``)
-    :param mico_beta: weight of MICo's angular term (``bisim_distance="mico"`` only)
-    :param simsr_reward_scale: multiplies the reward gap in SimSR's target (``bisim_distance="simsr"`` only)
+    :param bisim_distance: latent distance of the bisimulation loss, a key of
+        :data:`~sb3_dbc.objectives.distances.BISIM_DISTANCES`: ``"smooth_l1_per_dim"`` (authors' code), ``"l1"``
+        (paper, Eq. 4), ``"mico"`` (MICo: ``(||x||^2 + ||y||^2) / 2 + beta * angle(x, y)``) or ``"simsr"`` (SimSR:
+        ``1 - cos(x, y)``)
+    :param bisim_distance_kwargs: the distance's own options: ``{"beta": 0.1}`` for MICo's angular term,
+        ``{"reward_scale": 1.0}`` for SimSR's reward gap; none for DBC's distances
     :param latent_max_norm: radius of the max-norm projection of the latents in the bisimulation term (L1 ball for
         the L1 distances, L2 for MICo; not with ``"simsr"``), or ``None`` (off)
     :param intrinsic_reward_coef: weight of the dynamics model's prediction error added to the rewards of the
@@ -94,433 +38,44 @@ class DBCSAC(SAC):
         the critic's rewards stay the environment's
     :param transition_model: ``"probabilistic"``, ``"deterministic"`` or ``"ensemble"``
     :param ensemble_size: members of the ensemble
-    :param actor_lr: actor learning rate (``None``: ``learning_rate``)
-    :param critic_lr: critic (Q heads + encoder, TD loss) learning rate (``None``: ``learning_rate``)
-    :param encoder_lr: encoder (auxiliary loss) learning rate (``None``: ``learning_rate``)
-    :param dynamics_lr: dynamics model and reward decoder learning rate (``None``: ``learning_rate``)
-    :param ent_coef_lr: entropy coefficient learning rate
-    :param actor_betas: Adam betas of the actor optimizer (likewise ``critic_betas``, ``encoder_betas``,
-        ``dynamics_betas``, ``ent_coef_betas``)
-    :param critic_betas: Adam betas of the critic optimizer
-    :param encoder_betas: Adam betas of the encoder optimizer
-    :param dynamics_betas: Adam betas of the dynamics optimizer
-    :param ent_coef_betas: Adam betas of the entropy coefficient optimizer
-    :param dynamics_weight_decay: weight decay of the dynamics optimizer (the other optimizers take ``weight_decay``
-        from ``policy_kwargs['optimizer_kwargs']`` if given)
-    :param update_order: ``"fused"`` (one conv pass per batch) or ``"sequential"`` (the authors' evaluation order)
-    :param stats_window_size: rollout logging window
-    :param tensorboard_log: tensorboard log folder
-    :param policy_kwargs: policy keyword arguments (``net_arch``, ``features_extractor_kwargs``, ``log_std_bounds``, ...)
-    :param verbose: verbosity
-    :param seed: random seed
-    :param device: ``"cpu"``, ``"cuda"``, ``"auto"``
-    :param _init_setup_model: build the networks now
+    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments (SAC's, ``encoder_tau``, ``actor_update_freq``,
+        the per-network learning rates and betas, ``update_order``, ...), except ``objective`` and
+        ``objective_kwargs``
     """
 
-    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"CnnPolicy": CnnPolicy, "MlpPolicy": MlpPolicy}
-    policy: DBCPolicy
-    actor: DBCActor
+    objective_class = BisimulationObjective
 
     def __init__(
         self,
         policy: str | type[DBCPolicy],
         env: GymEnv | str,
-        learning_rate: float | Schedule = 1e-3,
-        buffer_size: int = 1_000_000,
-        learning_starts: int = 1000,
-        batch_size: int = 128,
-        tau: float = 0.01,
-        gamma: float = 0.99,
-        train_freq: int | tuple[int, str] = 1,
-        gradient_steps: int = 1,
-        action_noise: ActionNoise | None = None,
-        replay_buffer_class: type[ReplayBuffer] | None = None,
-        replay_buffer_kwargs: dict[str, Any] | None = None,
-        optimize_memory_usage: bool = False,
-        n_steps: int = 1,
-        ent_coef: str | float = "auto_0.1",
-        target_update_interval: int = 2,
-        target_entropy: str | float = "auto",
-        use_sde: bool = False,
-        sde_sample_freq: int = -1,
-        use_sde_at_warmup: bool = False,
-        encoder_tau: float = 0.05,
-        actor_update_freq: int = 2,
+        *args: Any,
         bisim_coef: float = 0.5,
         bisim_distance: str = "smooth_l1_per_dim",
-        mico_beta: float = 0.1,
-        simsr_reward_scale: float = 1.0,
+        bisim_distance_kwargs: dict[str, Any] | None = None,
         latent_max_norm: float | None = None,
         intrinsic_reward_coef: float = 0.0,
         transition_model: str = "probabilistic",
         ensemble_size: int = 5,
-        actor_lr: float | Schedule | None = None,
-        critic_lr: float | Schedule | None = None,
-        encoder_lr: float | Schedule | None = None,
-        dynamics_lr: float | Schedule | None = None,
-        ent_coef_lr: float | Schedule = 1e-4,
-        actor_betas: tuple[float, float] = (0.9, 0.999),
-        critic_betas: tuple[float, float] = (0.9, 0.999),
-        encoder_betas: tuple[float, float] = (0.9, 0.999),
-        dynamics_betas: tuple[float, float] = (0.9, 0.999),
-        ent_coef_betas: tuple[float, float] = (0.5, 0.999),
-        dynamics_weight_decay: float = 1e-7,
-        update_order: str = "fused",
-        stats_window_size: int = 100,
-        tensorboard_log: str | None = None,
-        policy_kwargs: dict[str, Any] | None = None,
-        verbose: int = 0,
-        seed: int | None = None,
-        device: th.device | str = "auto",
-        _init_setup_model: bool = True,
-    ):
-        self.encoder_tau = encoder_tau
-        self.actor_update_freq = actor_update_freq
+        **kwargs: Any,
+    ) -> None:
         self.bisim_coef = bisim_coef
         self.bisim_distance = bisim_distance
-        self.mico_beta = mico_beta
-        self.simsr_reward_scale = simsr_reward_scale
+        self.bisim_distance_kwargs = dict(bisim_distance_kwargs or {})
         self.latent_max_norm = latent_max_norm
         self.intrinsic_reward_coef = intrinsic_reward_coef
         self.transition_model = transition_model
         self.ensemble_size = ensemble_size
-        self.actor_lr, self.critic_lr, self.encoder_lr, self.dynamics_lr = actor_lr, critic_lr, encoder_lr, dynamics_lr
-        self.ent_coef_lr = ent_coef_lr
-        self.actor_betas, self.critic_betas, self.encoder_betas = actor_betas, critic_betas, encoder_betas
-        self.dynamics_betas, self.ent_coef_betas = dynamics_betas, ent_coef_betas
-        self.dynamics_weight_decay = dynamics_weight_decay
-        self.update_order = update_order
-        check_arguments(self, env, batch_size, tau, gamma, learning_rate, target_update_interval, policy_kwargs, ent_coef)
-        super().__init__(
-            policy,
-            env,
-            learning_rate=learning_rate,
-            buffer_size=buffer_size,
-            learning_starts=learning_starts,
-            batch_size=batch_size,
-            tau=tau,
-            gamma=gamma,
-            train_freq=train_freq,
-            gradient_steps=gradient_steps,
-            action_noise=action_noise,
-            replay_buffer_class=replay_buffer_class,
-            replay_buffer_kwargs=replay_buffer_kwargs,
-            optimize_memory_usage=optimize_memory_usage,
-            n_steps=n_steps,
-            ent_coef=ent_coef,
-            target_update_interval=target_update_interval,
-            target_entropy=target_entropy,
-            use_sde=use_sde,
-            sde_sample_freq=sde_sample_freq,
-            use_sde_at_warmup=use_sde_at_warmup,
-            stats_window_size=stats_window_size,
-            tensorboard_log=tensorboard_log,
-            policy_kwargs=policy_kwargs,
-            verbose=verbose,
-            seed=seed,
-            device=device,
-            _init_setup_model=False,
-        )
-        if _init_setup_model:
-            self._setup_model()
+        super().__init__(policy, env, *args, **kwargs)
 
-    # ------------------------------------------------------------------------------------------------------------
-    # Construction
-    # ------------------------------------------------------------------------------------------------------------
-
-    def _aux_objective_spec(self) -> dict[str, Any]:
-        """The auxiliary objective and its arguments (override in a subclass to train another objective).
-
-        DBC's :class:`~sb3_dbc.objectives.BisimulationObjective` unless a bisimulation variant is asked for (MICo,
-        SimSR, a max norm or an intrinsic reward): then
-        :class:`~sb3_dbc.objectives.variants.BisimulationVariantObjective`.
-        """
-        kwargs: dict[str, Any] = dict(
+    def _objective_kwargs(self) -> dict[str, Any]:
+        return dict(
             transition_model=self.transition_model,
             ensemble_size=self.ensemble_size,
             bisim_distance=self.bisim_distance,
+            bisim_distance_kwargs=self.bisim_distance_kwargs,
             bisim_coef=self.bisim_coef,
-            discount=self.gamma,
-        )
-        dbc_objective = (
-            self.bisim_distance in BISIM_DISTANCES and self.latent_max_norm is None and not self.intrinsic_reward_coef > 0
-        )
-        if dbc_objective:
-            return {"aux_objective_class": BisimulationObjective, "aux_objective_kwargs": kwargs}
-        kwargs.update(
-            mico_beta=self.mico_beta,
-            simsr_reward_scale=self.simsr_reward_scale,
             latent_max_norm=self.latent_max_norm,
             intrinsic_reward_coef=self.intrinsic_reward_coef,
+            discount=self.gamma,
         )
-        return {"aux_objective_class": BisimulationVariantObjective, "aux_objective_kwargs": kwargs}
-
-    def _setup_model(self) -> None:
-        self._maybe_use_frame_stack_buffer()
-        # The objective is built inside the policy (so its state dict holds it) but configured here; the user's
-        # policy_kwargs stay as given, so that is what gets saved.
-        user_policy_kwargs = self.policy_kwargs
-        self.policy_kwargs = {**user_policy_kwargs, **self._aux_objective_spec()}
-        try:
-            super()._setup_model()  # replay buffer, policy, aliases, entropy coefficient
-        finally:
-            self.policy_kwargs = user_policy_kwargs
-        self._setup_optimizers()
-
-    def _maybe_use_frame_stack_buffer(self) -> None:
-        """Pick FrameStackReplayBuffer (each frame stored once) for the frame-stacked pixel envs of make_dmc_env."""
-        if self.replay_buffer_class is not None or self.env is None or self.n_steps > 1 or self.optimize_memory_usage:
-            return
-        if not is_image_space(self.observation_space, check_channels=False):
-            return
-        from sb3_dbc.buffers import FrameStackReplayBuffer, frame_stack_from_env  # lazy: keeps the import graph acyclic
-
-        layout = frame_stack_from_env(self.env)
-        if layout is None:
-            return
-        self.replay_buffer_class = FrameStackReplayBuffer
-        detected = {"frame_stack": layout[0], "frame_channels": layout[1]}
-        self.replay_buffer_kwargs = {**detected, **self.replay_buffer_kwargs}
-
-    def _setup_optimizers(self) -> None:
-        """One optimizer per network group, each with its own learning-rate schedule and betas."""
-        default = self.learning_rate
-        lrs = {
-            "actor": self.actor_lr,
-            "critic": self.critic_lr,
-            "encoder": self.encoder_lr,
-            "dynamics": self.dynamics_lr,
-            "ent_coef": self.ent_coef_lr,
-        }
-        self._lr_schedules = {group: FloatSchedule(default if lr is None else lr) for group, lr in lrs.items()}
-        optimizer_class = self.policy.optimizer_class
-        takes_betas = "betas" in inspect.signature(optimizer_class).parameters
-
-        def make(group: str, params: list, **extra: Any) -> th.optim.Optimizer | None:
-            if not params:
-                return None
-            kwargs = {**self.policy.optimizer_kwargs, **extra}
-            if takes_betas:
-                kwargs["betas"] = tuple(getattr(self, f"{group}_betas"))
-            lr = self._lr_schedules[group](1)
-            if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & set(kwargs):
-                # The same Adam update in one fused kernel per tensor (about 3x faster on CPU); older torch
-                # versions support it on CUDA only and refuse it elsewhere, then the default implementation runs.
-                try:
-                    return optimizer_class(params, lr=lr, fused=True, **kwargs)
-                except RuntimeError:
-                    pass
-            return optimizer_class(params, lr=lr, **kwargs)
-
-        self.actor.optimizer = make("actor", self.policy.actor_parameters())  # type: ignore[assignment]
-        self.critic.optimizer = make("critic", list(self.critic.parameters()))  # type: ignore[assignment]
-        self.policy.encoder_optimizer = make("encoder", list(self.policy.encoder.parameters()))
-        self.policy.aux_optimizer = make(
-            "dynamics", list(self.policy.aux_objective.parameters()), weight_decay=self.dynamics_weight_decay
-        )
-        if self.ent_coef_optimizer is not None:
-            # SB3 optimizes log(alpha) with Adam; only the learning rate and betas change.
-            self.ent_coef_optimizer = th.optim.Adam(
-                [self.log_ent_coef], lr=self._lr_schedules["ent_coef"](1), betas=tuple(self.ent_coef_betas)
-            )
-
-    def _optimizers(self) -> dict[str, th.optim.Optimizer]:
-        optimizers = {
-            "actor": self.actor.optimizer,
-            "critic": self.critic.optimizer,
-            "encoder": self.policy.encoder_optimizer,
-            "dynamics": self.policy.aux_optimizer,
-            "ent_coef": self.ent_coef_optimizer,
-        }
-        return {group: opt for group, opt in optimizers.items() if opt is not None}
-
-    def _update_learning_rates(self) -> None:
-        progress = self._current_progress_remaining
-        self.logger.record("train/learning_rate", self.lr_schedule(progress))
-        for group, optimizer in self._optimizers().items():
-            update_learning_rate(optimizer, self._lr_schedules[group](progress))
-
-    # ------------------------------------------------------------------------------------------------------------
-    # Training
-    # ------------------------------------------------------------------------------------------------------------
-
-    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        self.policy.set_training_mode(True)
-        self._update_learning_rates()
-        logs: dict[str, list[th.Tensor]] = defaultdict(list)
-        for _ in range(gradient_steps):
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            for key, value in self._gradient_step(replay_data).items():
-                logs[key].append(value)
-            self._n_updates += 1  # the global counter behind the actor and target schedules
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, values in logs.items():  # one device sync per key and train() call
-            self.logger.record(f"train/{key}", th.stack(values).mean().item())
-
-    def _gradient_step(self, data: ReplayBufferSamples) -> dict[str, th.Tensor]:
-        step = self._n_updates
-        discounts = data.discounts if data.discounts is not None else self.gamma
-        if self.use_sde:
-            self.actor.reset_noise()
-        ent_coef = th.exp(self.log_ent_coef.detach()) if self.ent_coef_optimizer is not None else self.ent_coef_tensor
-        encoder = self.policy.encoder
-        obs = self.policy.preprocess(data.observations)
-        next_obs = self.policy.preprocess(data.next_observations)
-
-        # Encode next observations without gradient: the online trunk (the actor's next action, the transition
-        # target) and the target encoder (the target Q heads).
-        with th.no_grad():
-            next_h = encoder.trunk(next_obs)
-            target_next_z = self.policy.target_encoder(next_obs)
-            target_q = self._soft_td_target(data, next_h, target_next_z, ent_coef, discounts)
-        h = encoder.trunk(obs)  # (B, trunk_dim), with gradient: the only conv pass over obs in "fused" order
-        z = encoder.head(h)
-        critic_loss = self._critic_loss(z, data.actions, target_q)
-
-        if self.update_order == "fused":
-            with th.no_grad():
-                next_z = encoder.head(next_h)
-            aux = self.policy.aux_objective(self._latent_batch(data, obs, z, next_z, target_next_z, discounts))
-            self._critic_and_encoder_steps(critic_loss, aux["loss"])
-        else:
-            self._step(critic_loss, [self.critic.optimizer])
-            # The authors re-encode after the critic step: obs with gradient, next_obs as the transition target.
-            h = encoder.trunk(obs)
-            with th.no_grad():
-                next_z = encoder(next_obs)
-            aux = self.policy.aux_objective(self._latent_batch(data, obs, encoder.head(h), next_z, target_next_z, discounts))
-            self._step(aux["loss"], [self.policy.encoder_optimizer, self.policy.aux_optimizer])
-
-        metrics = {key: value for key, value in aux.items() if key != "loss"}
-        metrics.update(critic_loss=critic_loss.detach(), ent_coef=ent_coef.detach().reshape(()))
-        metrics["latent_norm"] = z.detach().abs().sum(dim=1).mean()
-
-        if step % self.actor_update_freq == 0:
-            if self.update_order == "sequential":
-                with th.no_grad():
-                    h = encoder.trunk(obs)  # the authors' actor sees the convs after the encoder step
-            metrics.update(self._update_actor_and_alpha(h.detach()))
-        if step % self.target_update_interval == 0:
-            self._update_targets()
-        return metrics
-
-    # --- Critic ---
-
-    def _soft_td_target(
-        self, data: ReplayBufferSamples, next_h: th.Tensor, target_next_z: th.Tensor, ent_coef: th.Tensor, discounts
-    ) -> th.Tensor:
-        """``r + (1 - done) * gamma * (min_k Qbar_k(zbar', a') - alpha * log pi(a' | s'))``, ``a' ~ pi(s')``."""
-        next_actions, next_log_prob = self.actor.action_log_prob_from_trunk(next_h)
-        next_q = self.policy.q_values(self.critic_target, target_next_z, next_actions).min(dim=1, keepdim=True).values
-        next_q = next_q - ent_coef * next_log_prob.reshape(-1, 1)
-        return data.rewards + (1 - data.dones) * discounts * next_q
-
-    def _critic_loss(self, z: th.Tensor, actions: th.Tensor, target_q: th.Tensor) -> th.Tensor:
-        # SB3's 0.5 * sum of MSEs (the authors sum without 0.5: a constant factor that Adam removes).
-        current_q = self.policy.q_values(self.critic, z, actions)  # (B, n_critics)
-        return 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))  # type: ignore[return-value]
-
-    def _latent_batch(self, data, obs, z, next_z, target_next_z, discounts) -> LatentBatch:
-        return LatentBatch(z, next_z, target_next_z, data.actions, data.rewards, data.dones, discounts, observations=obs)
-
-    @staticmethod
-    def _step(loss: th.Tensor, optimizers: list[th.optim.Optimizer | None]) -> None:
-        if not loss.requires_grad:
-            return  # a constant loss (no auxiliary objective, update_order="sequential"): nothing to step
-        active = [opt for opt in optimizers if opt is not None]
-        for opt in active:
-            opt.zero_grad()
-        loss.backward()
-        for opt in active:
-            opt.step()
-
-    def _critic_and_encoder_steps(self, critic_loss: th.Tensor, aux_loss: th.Tensor) -> None:
-        """Both gradients from one forward pass, kept apart: the critic optimizer steps the Q heads and encoder with
-        the TD gradient, then the encoder and dynamics optimizers step with the auxiliary gradient (skipped when the
-        auxiliary loss carries no gradient)."""
-        if not aux_loss.requires_grad:
-            # A constant auxiliary loss has no gradient: only the critic (Q heads and encoder) learns.
-            self._step(critic_loss, [self.critic.optimizer])
-            return
-        encoder_params = list(self.policy.encoder.parameters())
-        optimizers = [self.critic.optimizer, self.policy.encoder_optimizer, self.policy.aux_optimizer]
-        for opt in optimizers:
-            if opt is not None:
-                opt.zero_grad()
-        aux_loss.backward(retain_graph=True)
-        aux_grads = [p.grad for p in encoder_params]
-        for p in encoder_params:
-            p.grad = None
-        critic_loss.backward()
-        self.critic.optimizer.step()
-        for p, grad in zip(encoder_params, aux_grads, strict=True):
-            p.grad = grad
-        self.policy.encoder_optimizer.step()
-        if self.policy.aux_optimizer is not None:
-            self.policy.aux_optimizer.step()
-
-    # --- Actor and entropy coefficient ---
-
-    def _update_actor_and_alpha(self, h: th.Tensor) -> dict[str, th.Tensor]:
-        """SAC's actor and temperature losses on detached trunk features ``h`` (the encoder gets no gradient)."""
-        ent_coef = th.exp(self.log_ent_coef.detach()) if self.ent_coef_optimizer is not None else self.ent_coef_tensor
-        actions_pi, log_prob = self.actor.action_log_prob_from_trunk(h)
-        log_prob = log_prob.reshape(-1, 1)
-        with th.no_grad():
-            z = self.policy.encoder.head(h)  # the critic's latent, as in critic(obs, pi, detach_encoder=True)
-        # Gradient to the actions only: the critic's weights need none here.
-        self.critic.requires_grad_(False)
-        try:
-            min_q = self.policy.q_values(self.critic, z, actions_pi).min(dim=1, keepdim=True).values
-        finally:
-            self.critic.requires_grad_(True)
-        actor_loss = (ent_coef * log_prob - min_q).mean()
-        self._step(actor_loss, [self.actor.optimizer])
-        metrics = {"actor_loss": actor_loss.detach()}
-        if self.ent_coef_optimizer is not None:
-            ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()  # type: ignore[operator]
-            self._step(ent_coef_loss, [self.ent_coef_optimizer])
-            metrics["ent_coef_loss"] = ent_coef_loss.detach()
-        return metrics
-
-    # --- Targets ---
-
-    def _update_targets(self) -> None:
-        q_heads = [p for name, p in self.critic.named_parameters() if not name.startswith("features_extractor.")]
-        q_heads_target = [p for name, p in self.critic_target.named_parameters() if not name.startswith("features_extractor.")]
-        polyak_update(q_heads, q_heads_target, self.tau)
-        polyak_update(self.policy.encoder.parameters(), self.policy.target_encoder.parameters(), self.encoder_tau)
-        polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
-        self.policy.aux_objective.update_targets()  # the objective's own targets, if it has any
-
-    # ------------------------------------------------------------------------------------------------------------
-    # Learning and saving
-    # ------------------------------------------------------------------------------------------------------------
-
-    def learn(
-        self: SelfDBCSAC,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "DBCSAC",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfDBCSAC:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
-
-    def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_lr_schedules"]
-
-    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        state_dicts, torch_variables = super()._get_torch_save_params()
-        state_dicts.append("policy.encoder_optimizer")
-        if self.policy.aux_optimizer is not None:
-            state_dicts.append("policy.aux_optimizer")
-        return state_dicts, torch_variables

@@ -1,4 +1,7 @@
-"""Auxiliary representation objectives trained on the encoder next to SAC (see :mod:`sb3_dbc.objectives.base`)."""
+"""Auxiliary representation objectives trained on the encoder next to SAC (see :mod:`sb3_dbc.objectives.base`).
+
+:data:`OBJECTIVES` names each one, so that :class:`~sb3_dbc.ObjectiveSAC` (and a YAML file) can pick it by name.
+"""
 
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
 from sb3_dbc.objectives.bisim import BisimulationObjective
@@ -8,7 +11,18 @@ from sb3_dbc.objectives.deepmdp import DeepMDPObjective
 from sb3_dbc.objectives.none import NoAuxiliaryObjective
 from sb3_dbc.objectives.reconstruction import ReconstructionObjective
 
+#: The objectives by name (``ObjectiveSAC(objective=<name>)``).
+OBJECTIVES: dict[str, type[AuxiliaryObjective]] = {
+    "none": NoAuxiliaryObjective,
+    "bisimulation": BisimulationObjective,
+    "reconstruction": ReconstructionObjective,
+    "contrastive": ContrastiveObjective,
+    "deepmdp": DeepMDPObjective,
+    "castro": CastroBisimObjective,
+}
+
 __all__ = [
+    "OBJECTIVES",
     "AuxiliaryObjective",
     "BisimulationObjective",
     "CastroBisimObjective",

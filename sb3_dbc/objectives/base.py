@@ -1,16 +1,17 @@
 """The interface every auxiliary representation objective implements.
 
-An auxiliary objective is a loss on the encoder's latent (and on its own parameters, e.g. a dynamics model),
-trained next to SAC's critic loss. DBCSAC calls it once per gradient step with a :class:`LatentBatch`, sums
-nothing itself, and steps two optimizers with the returned ``"loss"``: the encoder optimizer (the gradient that
-reaches the latent ``z``) and the objective's own optimizer (its parameters, if it has any). A loss that carries no
-gradient (``loss.requires_grad`` False) skips the auxiliary backward pass and both optimizer steps. Whenever DBCSAC
-updates its target networks it also calls :meth:`AuxiliaryObjective.update_targets`, for objectives with target
-networks of their own.
+An auxiliary objective is a loss on the encoder's latent (and on its own parameters, e.g. a dynamics model), trained
+next to SAC's critic loss. :class:`~sb3_dbc.ObjectiveSAC` (and every method built on it) calls it once per gradient
+step with a :class:`LatentBatch`, sums nothing itself, and steps two optimizers with the returned ``"loss"``: the
+encoder optimizer (the gradient that reaches the latent ``z``) and the objective's own optimizer (its parameters, if
+it has any). A loss that carries no gradient (``loss.requires_grad`` False) skips the auxiliary backward pass and
+both optimizer steps. Whenever the algorithm updates its target networks it also calls
+:meth:`AuxiliaryObjective.update_targets`, for objectives with target networks of their own.
 """
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar
 
 import torch as th
 from gymnasium import spaces
@@ -44,18 +45,26 @@ class LatentBatch:
 class AuxiliaryObjective(nn.Module, ABC):
     """Base class of auxiliary objectives.
 
-    Subclasses take ``(latent_dim, action_space, **kwargs)`` and implement :meth:`forward`; an objective with target
-    networks of its own overrides :meth:`update_targets`. Their parameters are saved with the policy and trained by
-    a separate optimizer (DBCSAC's ``dynamics_*`` settings).
+    Subclasses take ``(latent_dim, action_space, observation_space, **kwargs)``, check their own keyword arguments
+    and implement :meth:`forward`; an objective with target networks of its own overrides :meth:`update_targets`.
+    The policy builds the objective, so its parameters are saved with the policy; the algorithm trains them with
+    the objective's own optimizer (the ``dynamics_*`` settings of :class:`~sb3_dbc.ObjectiveSAC`).
 
     :param latent_dim: size Z of the encoder latent
     :param action_space: the (Box) action space
+    :param observation_space: the observation space (``None`` where an objective has no use for it)
     """
 
-    def __init__(self, latent_dim: int, action_space: spaces.Box) -> None:
+    #: Smallest batch the loss is defined for (pair losses compare two samples).
+    min_batch_size: ClassVar[int] = 1
+    #: False for an objective whose loss never has a gradient (the encoder and objective optimizers never step).
+    trains_encoder: ClassVar[bool] = True
+
+    def __init__(self, latent_dim: int, action_space: spaces.Box, observation_space: spaces.Space | None = None) -> None:
         super().__init__()
         self.latent_dim = latent_dim
         self.action_space = action_space
+        self.observation_space = observation_space
         self.action_dim = int(spaces.flatdim(action_space))
 
     @abstractmethod
@@ -63,11 +72,11 @@ class AuxiliaryObjective(nn.Module, ABC):
         """Compute the objective on one batch.
 
         :return: ``{"loss": scalar to minimise (differentiable; a constant without gradient skips the auxiliary
-            step), name: detached scalar, ...}``; every entry except ``"loss"`` is logged by DBCSAC as
+            step), name: detached scalar, ...}``; every entry except ``"loss"`` is logged by the algorithm as
             ``train/<name>``.
         """
 
     def update_targets(self) -> None:
-        """Update the objective's own target networks; DBCSAC calls it each time it updates its targets (every
+        """Update the objective's own target networks; the algorithm calls it each time it updates its targets (every
         ``target_update_interval`` gradient steps, after the Q-head and encoder targets). Default: nothing to update.
         """

@@ -1,96 +1,131 @@
-"""DBC's auxiliary objective: latent dynamics + reward decoder + bisimulation loss."""
+"""DBC's auxiliary objective: latent dynamics + reward decoder + a bisimulation loss, with a table of distances."""
+
+from collections.abc import Mapping
+from typing import Any
 
 import torch as th
 from gymnasium import spaces
 
-from sb3_dbc.common.torch_layers import RewardDecoder, make_transition_model
-from sb3_dbc.losses import BISIM_DISTANCES, bisimulation_loss, reward_loss, transition_loss
+from sb3_dbc.common.checks import check_choice, check_keys, check_number
+from sb3_dbc.losses import reward_loss, transition_loss
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
+from sb3_dbc.objectives.distances import BISIM_DISTANCES, max_norm_project, prediction_error
+from sb3_dbc.objectives.networks import RewardDecoder, make_transition_model
 
 
 class BisimulationObjective(AuxiliaryObjective):
-    """``bisim_coef * J(phi) + transition NLL + reward MSE`` on one batch (the losses the authors sum and
-    backpropagate once per update).
+    """``bisim_coef * J + transition NLL + reward MSE`` on one batch (the losses the authors sum and backpropagate
+    once per update).
 
     - Transition: ``P(z, a)`` predicts the next latent; Gaussian NLL against ``next_z`` (detached). The gradient
       reaches the encoder through the input ``z``.
     - Reward: the decoder reads a reparameterised sample of the predicted next latent; MSE against the reward.
-    - Bisimulation (paper, Eq. 4): pairs are the batch and a random permutation of it; the dynamics prediction in
-      the target uses the stop-gradient latent ``zbar`` (here: the same forward pass, detached, which has the same
-      values). With an ensemble, the loss is averaged over members.
+    - Bisimulation ``J``: pairs are the batch and a random permutation of it; the distance is an entry of
+      :data:`~sb3_dbc.objectives.distances.BISIM_DISTANCES`. DBC's (``"smooth_l1_per_dim"``, ``"l1"``; paper, Eq. 4)
+      put the W2 between the predicted next-latent Gaussians in the target, from the stop-gradient latent ``zbar``
+      (here: the same forward pass, detached, which has the same values), averaged over ensemble members. MICo
+      (``"mico"``) and SimSR (``"simsr"``) compare the target encoder's latents of the sampled next observations.
+
+    Two optional guards (robust DBC, Kemertas & Aumentado-Armstrong 2021) transform what enters ``J``:
+
+    - ``latent_max_norm``: project the latents of ``J`` (``z``, and the predicted means or next latents of the target)
+      onto the ball of that radius, in the distance's norm (L1 for DBC's, L2 for MICo; refused for SimSR, whose
+      cosine ignores norms). Only ``J`` sees the projection; the critic reads the encoder's latent as is.
+    - ``intrinsic_reward_coef``: add ``coef * mean_k (mu_k - next_z_k)^2`` (the dynamics model's prediction error,
+      detached) to the rewards of ``J``'s target, so states still differ where the reward is flat. The critic's
+      rewards stay the environment's.
+
+    Logged: ``bisim_loss``, ``transition_loss``, ``reward_loss`` and, with ``intrinsic_reward_coef > 0``,
+    ``intrinsic_reward`` (its batch mean before the coefficient).
 
     :param latent_dim: size Z of the latent
     :param action_space: the (Box) action space
+    :param observation_space: the observation space (unused)
     :param transition_model: ``"probabilistic"``, ``"deterministic"`` or ``"ensemble"``
     :param ensemble_size: members of the ensemble (``transition_model="ensemble"`` only)
-    :param bisim_distance: ``"smooth_l1_per_dim"`` (authors' code) or ``"l1"`` (paper, Eq. 4); see
-        :func:`sb3_dbc.losses.bisimulation_loss`
-    :param bisim_coef: weight of the bisimulation loss
+    :param bisim_distance: a key of :data:`~sb3_dbc.objectives.distances.BISIM_DISTANCES`
+    :param bisim_distance_kwargs: the distance's own options (MICo: ``beta``, 0.1; SimSR: ``reward_scale``, 1.0)
+    :param bisim_coef: weight of ``J``
     :param discount: the bisimulation discount (DBCSAC passes ``gamma``)
+    :param latent_max_norm: radius of the max-norm projection, or ``None`` (off)
+    :param intrinsic_reward_coef: weight of the intrinsic reward in ``J``'s target (0: off)
     :param hidden_dim: hidden width of the dynamics model and reward decoder
     """
+
+    min_batch_size = 2  # a pair loss
 
     def __init__(
         self,
         latent_dim: int,
         action_space: spaces.Box,
+        observation_space: spaces.Space | None = None,
         transition_model: str = "probabilistic",
         ensemble_size: int = 5,
         bisim_distance: str = "smooth_l1_per_dim",
+        bisim_distance_kwargs: Mapping[str, Any] | None = None,
         bisim_coef: float = 0.5,
         discount: float = 0.99,
+        latent_max_norm: float | None = None,
+        intrinsic_reward_coef: float = 0.0,
         hidden_dim: int = 512,
     ) -> None:
-        super().__init__(latent_dim, action_space)
-        if bisim_distance not in BISIM_DISTANCES:
-            raise ValueError(f"Unknown bisim_distance {bisim_distance!r}; accepted: {', '.join(BISIM_DISTANCES)}")
-        if bisim_coef < 0:
-            raise ValueError(f"bisim_coef must be >= 0, got {bisim_coef}")
+        super().__init__(latent_dim, action_space, observation_space)
+        self.distance = BISIM_DISTANCES[check_choice("bisim_distance", bisim_distance, BISIM_DISTANCES)]
+        options = dict(bisim_distance_kwargs or {})
+        check_keys(f"bisim_distance_kwargs for bisim_distance={bisim_distance!r}", options, self.distance.options)
+        self.distance_options = {
+            name: check_number(f"bisim_distance_kwargs[{name!r}]", options.get(name, default), 0)
+            for name, default in self.distance.options.items()
+        }
         self.bisim_distance = bisim_distance
-        self.bisim_coef = float(bisim_coef)
-        self.discount = float(discount)
+        self.bisim_coef = check_number("bisim_coef", bisim_coef, 0)
+        self.discount = check_number("discount", discount, 0, 1)
+        if latent_max_norm is not None:
+            check_number("latent_max_norm", latent_max_norm, 0, low_open=True, why=" (or None: off)")
+            if self.distance.max_norm_ord is None:
+                raise ValueError(f"latent_max_norm has no effect with bisim_distance={bisim_distance!r} (it ignores norms)")
+        self.latent_max_norm = None if latent_max_norm is None else float(latent_max_norm)
+        self.intrinsic_reward_coef = check_number("intrinsic_reward_coef", intrinsic_reward_coef, 0)
         self.transition_model = make_transition_model(transition_model, latent_dim, self.action_dim, ensemble_size, hidden_dim)
         self.reward_decoder = RewardDecoder(latent_dim, hidden_dim)
 
     def forward(self, batch: LatentBatch) -> dict[str, th.Tensor]:
-        mu, sigma, transition, reward = self._dynamics_losses(batch)
-        bisim, metrics = self._bisimulation_term(batch, mu, sigma)
-        loss = self.bisim_coef * bisim + transition + reward
+        mu, sigma = self.transition_model(batch.z, batch.actions)  # (B, Z), or (E, B, Z) for an ensemble
+        transition = transition_loss(mu, sigma, batch.next_z)
+        reward = reward_loss(self.reward_decoder(self.transition_model.sample(mu, sigma)), batch.rewards)
+        metrics: dict[str, th.Tensor] = {}
+        rewards = batch.rewards
+        if self.intrinsic_reward_coef > 0:
+            intrinsic = prediction_error(mu.detach(), batch.next_z).reshape(rewards.shape)
+            rewards = rewards + self.intrinsic_reward_coef * intrinsic
+            metrics["intrinsic_reward"] = intrinsic.mean()
+        bisim = self._bisimulation_term(batch, rewards, mu.detach(), sigma.detach())  # zbar: no gradient in the target
         return {
-            "loss": loss,
+            "loss": self.bisim_coef * bisim + transition + reward,
             "bisim_loss": bisim.detach(),
             "transition_loss": transition.detach(),
             "reward_loss": reward.detach(),
             **metrics,
         }
 
-    def _dynamics_losses(self, batch: LatentBatch) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor]:
-        """The dynamics prediction ``(mu, sigma)`` (``(B, Z)``, or ``(E, B, Z)`` for an ensemble; one forward serves
-        every term) and the transition and reward losses."""
-        mu, sigma = self.transition_model(batch.z, batch.actions)
-        transition = transition_loss(mu, sigma, batch.next_z)
-        reward = reward_loss(self.reward_decoder(self.transition_model.sample(mu, sigma)), batch.rewards)
-        return mu, sigma, transition, reward
+    def _project(self, z: th.Tensor) -> th.Tensor:
+        if self.latent_max_norm is None:
+            return z
+        return max_norm_project(z, self.latent_max_norm, ord=self.distance.max_norm_ord)  # type: ignore[arg-type]
 
-    def _bisimulation_term(
-        self, batch: LatentBatch, mu: th.Tensor, sigma: th.Tensor
-    ) -> tuple[th.Tensor, dict[str, th.Tensor]]:
-        """``J`` over the pairs (i, perm(i)) and extra metrics to log (none here)."""
+    def _bisimulation_term(self, batch: LatentBatch, rewards: th.Tensor, mu_bar: th.Tensor, sigma_bar: th.Tensor) -> th.Tensor:
+        """``J`` over the pairs (i, perm(i))."""
         perm = th.randperm(batch.z.shape[0], device=batch.z.device)
-        # The dynamics target carries no gradient (zbar in Eq. 4).
-        return self._dbc_bisimulation(batch.z, batch.rewards, mu.detach(), sigma.detach(), perm), {}
-
-    def _dbc_bisimulation(
-        self, z: th.Tensor, rewards: th.Tensor, mu_bar: th.Tensor, sigma_bar: th.Tensor, perm: th.Tensor
-    ) -> th.Tensor:
-        """DBC's loss with the (detached) dynamics prediction in the W2 target, averaged over ensemble members."""
+        z = self._project(batch.z)
+        loss, options = self.distance.loss, self.distance_options
+        if self.distance.next_latents == "sampled":
+            next_z = self._project(batch.target_next_z.detach())
+            return loss(z, z[perm], rewards, rewards[perm], next_z, next_z[perm], self.discount, **options)
+        mu_bar = self._project(mu_bar)
         if mu_bar.ndim == 2:
             mu_bar, sigma_bar = mu_bar.unsqueeze(0), sigma_bar.unsqueeze(0)
-        return th.stack(
-            [
-                bisimulation_loss(
-                    z, z[perm], rewards, rewards[perm], m, s, m[perm], s[perm], self.discount, self.bisim_distance
-                )
-                for m, s in zip(mu_bar, sigma_bar, strict=True)
-            ]
-        ).mean()
+        members = [
+            loss(z, z[perm], rewards, rewards[perm], m, s, m[perm], s[perm], self.discount, **options)
+            for m, s in zip(mu_bar, sigma_bar, strict=True)
+        ]
+        return th.stack(members).mean()

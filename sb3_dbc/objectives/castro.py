@@ -4,7 +4,7 @@ Markov decision processes" (AAAI 2020, https://arxiv.org/abs/1911.09291), as com
 
     J(phi, psi) = ( psi(phi(s_i), phi(s_j)) - |r_i - r_j| - gamma * psi_bar(phi_bar(s'_i), phi_bar(s'_j)) )^2
 
-``phi`` is the SAC encoder (DBCSAC's critic encoder; ``phi_bar`` its target encoder, which DBCSAC already keeps)
+``phi`` is the SAC encoder (the critic's encoder; ``phi_bar`` its target encoder, which the algorithm already keeps)
 and ``psi`` a distance network with a single hidden layer, 729 units wide, on the concatenated pair of latents.
 """
 
@@ -13,47 +13,14 @@ import copy
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.utils import polyak_update
-from torch import nn
 from torch.nn import functional as F
 
+from sb3_dbc.common.checks import check_choice, check_number
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
+from sb3_dbc.objectives.networks import PairDistanceNetwork
 
 #: Accepted values of ``pairs`` in :class:`CastroBisimObjective`.
 CASTRO_PAIRS = ("all", "permutation")
-
-
-class PairDistanceNetwork(nn.Module):
-    """``psi(x, y) = Linear(hidden, 1)(ReLU(Linear(2Z, hidden)([x, y])))``: a learned, not necessarily symmetric,
-    distance between two latents (Castro 2020: ``bisimulation_network`` with one hidden layer).
-
-    :param latent_dim: Z
-    :param hidden_dim: hidden width (729 in the DBC paper's comparison)
-    """
-
-    def __init__(self, latent_dim: int, hidden_dim: int = 729) -> None:
-        super().__init__()
-        if isinstance(hidden_dim, bool) or not isinstance(hidden_dim, int) or hidden_dim < 1:
-            raise ValueError(f"hidden_dim must be an integer >= 1, got {hidden_dim!r}")
-        self.latent_dim = latent_dim
-        self.hidden = nn.Linear(2 * latent_dim, hidden_dim)
-        self.out = nn.Linear(hidden_dim, 1)
-
-    def forward(self, x: th.Tensor, y: th.Tensor) -> th.Tensor:
-        """:param x: latents (P, Z) :param y: paired latents (P, Z) :return: distances (P,)"""
-        return self.out(F.relu(self.hidden(th.cat([x, y], dim=-1)))).squeeze(-1)
-
-    def pairwise(self, z: th.Tensor) -> th.Tensor:
-        """``psi(z_i, z_j)`` for every ordered pair of a batch: shape (B, B), entry ``[i, j]``.
-
-        The same values as :meth:`forward` on the B^2 concatenated pairs, computed without building them: the first
-        layer splits into ``W_x z_i + W_y z_j + b``, so it costs two (B, Z) x (Z, hidden) products instead of one
-        (B^2, 2Z) x (2Z, hidden) product.
-        """
-        weight_x, weight_y = self.hidden.weight[:, : self.latent_dim], self.hidden.weight[:, self.latent_dim :]
-        left = z @ weight_x.T  # (B, hidden)
-        right = z @ weight_y.T + self.hidden.bias  # (B, hidden)
-        hidden = F.relu(left.unsqueeze(1) + right.unsqueeze(0))  # (B, B, hidden)
-        return self.out(hidden).squeeze(-1)
 
 
 def castro_bisim_target(
@@ -87,7 +54,7 @@ class CastroBisimObjective(AuxiliaryObjective):
     - Next states: the replay's next observations through the target encoder (``target_next_z``), the
       deterministic-MDP ``P(s, pi(s))`` replaced by the logged transition, as DBC does.
     - ``psi_target``: a frozen copy of ``psi``, moved towards it by :meth:`update_targets` (Polyak averaging with
-      ``psi_tau``; DBCSAC calls it when it updates its own targets, every ``target_update_interval`` steps).
+      ``psi_tau``; the algorithm calls it when it updates its own targets, every ``target_update_interval`` steps).
       ``psi_tau=1`` gives Castro's periodic hard copy. Castro also ramps the next-state term in with a horizon
       schedule; here ``discount`` applies from the start, as in the DBC paper's Eq. 6.
 
@@ -96,34 +63,32 @@ class CastroBisimObjective(AuxiliaryObjective):
 
     :param latent_dim: size Z of the latent
     :param action_space: the (Box) action space (unused by the loss)
-    :param discount: the bisimulation discount (DBCSAC passes ``gamma``)
+    :param observation_space: the observation space (unused)
+    :param discount: the bisimulation discount (the algorithm passes ``gamma``)
     :param hidden_dim: hidden width of ``psi``
     :param psi_tau: Polyak rate of ``psi_target``
     :param pairs: ``"all"`` or ``"permutation"``
     :param psi_coef: weight of the loss
     """
 
+    min_batch_size = 2  # a pair loss
+
     def __init__(
         self,
         latent_dim: int,
         action_space: spaces.Box,
+        observation_space: spaces.Space | None = None,
         discount: float = 0.99,
         hidden_dim: int = 729,
         psi_tau: float = 0.05,
         pairs: str = "all",
         psi_coef: float = 1.0,
     ) -> None:
-        super().__init__(latent_dim, action_space)
-        if not 0.0 <= psi_tau <= 1.0:
-            raise ValueError(f"psi_tau must be in [0, 1], got {psi_tau}")
-        if pairs not in CASTRO_PAIRS:
-            raise ValueError(f"Unknown pairs {pairs!r}; accepted: {', '.join(CASTRO_PAIRS)}")
-        if not psi_coef >= 0:
-            raise ValueError(f"psi_coef must be >= 0, got {psi_coef}")
-        self.discount = float(discount)
-        self.psi_tau = float(psi_tau)
-        self.pairs = pairs
-        self.psi_coef = float(psi_coef)
+        super().__init__(latent_dim, action_space, observation_space)
+        self.discount = check_number("discount", discount, 0, 1)
+        self.psi_tau = check_number("psi_tau", psi_tau, 0, 1)
+        self.pairs = check_choice("pairs", pairs, CASTRO_PAIRS)
+        self.psi_coef = check_number("psi_coef", psi_coef, 0)
         self.psi = PairDistanceNetwork(latent_dim, hidden_dim)
         # A frozen copy: no gradient, so the optimizer of this objective never changes it.
         self.psi_target = copy.deepcopy(self.psi).requires_grad_(False)

@@ -5,6 +5,7 @@ from gymnasium import spaces
 from torch import nn
 from torch.nn import functional as F
 
+from sb3_dbc.common.checks import check_choice, check_int, check_number
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
 
 #: Accepted values of ``keys`` in :class:`ContrastiveObjective`.
@@ -55,31 +56,30 @@ class ContrastiveObjective(AuxiliaryObjective):
 
     :param latent_dim: size Z of the latent
     :param action_space: the (Box) action space
+    :param observation_space: the observation space (unused)
     :param contrastive_coef: weight of the InfoNCE loss
     :param temperature: divides the scores
     :param keys: ``"target"`` or ``"online"`` next latents as keys
     :param hidden_dim: hidden width of the predictor
     """
 
+    min_batch_size = 2  # a pair loss
+
     def __init__(
         self,
         latent_dim: int,
         action_space: spaces.Box,
+        observation_space: spaces.Space | None = None,
         contrastive_coef: float = 1.0,
         temperature: float = 1.0,
         keys: str = "target",
         hidden_dim: int = 512,
     ) -> None:
-        super().__init__(latent_dim, action_space)
-        if not contrastive_coef >= 0:
-            raise ValueError(f"contrastive_coef must be >= 0, got {contrastive_coef}")
-        if not temperature > 0:
-            raise ValueError(f"temperature must be > 0, got {temperature}")
-        if keys not in CONTRASTIVE_KEYS:
-            raise ValueError(f"Unknown keys {keys!r}; accepted: {', '.join(CONTRASTIVE_KEYS)}")
-        self.contrastive_coef = float(contrastive_coef)
-        self.temperature = float(temperature)
-        self.keys = keys
+        super().__init__(latent_dim, action_space, observation_space)
+        self.contrastive_coef = check_number("contrastive_coef", contrastive_coef, 0)
+        self.temperature = check_number("temperature", temperature, 0, low_open=True)
+        self.keys = check_choice("keys", keys, CONTRASTIVE_KEYS)
+        check_int("hidden_dim", hidden_dim, 1)
         self.predictor = nn.Sequential(
             nn.Linear(latent_dim + self.action_dim, hidden_dim),
             nn.LayerNorm(hidden_dim),

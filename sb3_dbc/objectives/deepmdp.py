@@ -3,9 +3,10 @@
 import torch as th
 from gymnasium import spaces
 
-from sb3_dbc.common.torch_layers import RewardDecoder, make_transition_model
+from sb3_dbc.common.checks import check_choice
 from sb3_dbc.losses import reward_loss, transition_loss
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
+from sb3_dbc.objectives.networks import RewardDecoder, make_transition_model
 
 #: Accepted values of ``reward_input`` in :class:`DeepMDPObjective`.
 REWARD_INPUTS = ("latent_action", "next_latent")
@@ -14,12 +15,12 @@ REWARD_INPUTS = ("latent_action", "next_latent")
 class DeepMDPObjective(AuxiliaryObjective):
     """``transition NLL + reward MSE`` on one batch: DBC's auxiliary losses without the bisimulation term.
 
-    - Transition: the same dynamics head as DBC (:func:`~sb3_dbc.common.torch_layers.make_transition_model`:
+    - Transition: the same dynamics head as DBC (:func:`~sb3_dbc.objectives.networks.make_transition_model`:
       probabilistic, deterministic or ensemble), Gaussian NLL of the detached next latent (a deterministic model
       gives half the MSE, DeepMDP's L2 transition loss). The gradient reaches the encoder through ``z``.
     - Reward: DeepMDP's reward model ``R(z, a)`` on the current latent and action (``reward_input="latent_action"``,
       default), or DBC's reward decoder on a sample of the predicted next latent (``"next_latent"``); MSE either
-      way, :class:`~sb3_dbc.common.torch_layers.RewardDecoder` layers.
+      way, :class:`~sb3_dbc.objectives.networks.RewardDecoder` layers.
 
     The parameter names match :class:`~sb3_dbc.objectives.BisimulationObjective` (``transition_model``,
     ``reward_decoder``), so with ``reward_input="next_latent"`` the state dicts are interchangeable. DeepMDP's
@@ -29,6 +30,7 @@ class DeepMDPObjective(AuxiliaryObjective):
 
     :param latent_dim: size Z of the latent
     :param action_space: the (Box) action space
+    :param observation_space: the observation space (unused)
     :param transition_model: ``"probabilistic"``, ``"deterministic"`` or ``"ensemble"``
     :param ensemble_size: members of the ensemble (``transition_model="ensemble"`` only)
     :param reward_input: ``"latent_action"`` (DeepMDP) or ``"next_latent"`` (DBC's reward decoder)
@@ -39,15 +41,14 @@ class DeepMDPObjective(AuxiliaryObjective):
         self,
         latent_dim: int,
         action_space: spaces.Box,
+        observation_space: spaces.Space | None = None,
         transition_model: str = "probabilistic",
         ensemble_size: int = 5,
         reward_input: str = "latent_action",
         hidden_dim: int = 512,
     ) -> None:
-        super().__init__(latent_dim, action_space)
-        if reward_input not in REWARD_INPUTS:
-            raise ValueError(f"Unknown reward_input {reward_input!r}; accepted: {', '.join(REWARD_INPUTS)}")
-        self.reward_input = reward_input
+        super().__init__(latent_dim, action_space, observation_space)
+        self.reward_input = check_choice("reward_input", reward_input, REWARD_INPUTS)
         self.transition_model = make_transition_model(transition_model, latent_dim, self.action_dim, ensemble_size, hidden_dim)
         reward_in = latent_dim + self.action_dim if reward_input == "latent_action" else latent_dim
         self.reward_decoder = RewardDecoder(reward_in, hidden_dim)

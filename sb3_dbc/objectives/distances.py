@@ -1,4 +1,13 @@
-"""Later variants of DBC's latent distance and their losses, as pure tensor functions (shapes: B pairs, Z coordinates).
+"""The latent distances of the bisimulation objective: one table, :data:`BISIM_DISTANCES`, and the later variants'
+losses as pure tensor functions (shapes: B pairs, Z coordinates).
+
+A distance is one :class:`BisimDistance` entry: its pair loss, which next latents its target compares (the dynamics
+model's predicted Gaussians, or the target encoder's latents of the sampled next observations), the norm of the ball
+that ``latent_max_norm`` projects onto, and its own options with their defaults. Adding a distance is one function,
+one entry and its test.
+
+- DBC (Zhang et al. 2021, :func:`sb3_dbc.losses.bisimulation_loss`): ``"l1"`` (the paper's Eq. 4) and
+  ``"smooth_l1_per_dim"`` (the authors' code), a W2 between predicted next-latent Gaussians in the target.
 
 - MICo (Castro, Kastner, Panangaden, Rowland, NeurIPS 2021, https://arxiv.org/abs/2106.08229): the distance
   ``U(x, y) = (||x||^2 + ||y||^2) / 2 + beta * angle(x, y)`` learned towards
@@ -12,10 +21,15 @@ All losses here are the squared gap averaged over pairs, as DBC's (the MICo and 
 next latents are passed in by the caller, detached, so the targets carry no gradient.
 """
 
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from functools import partial
+from types import MappingProxyType
+
 import torch as th
 from torch.nn import functional as F
 
-from sb3_dbc.losses import batch_discount
+from sb3_dbc.losses import batch_discount, bisimulation_loss, safe_sqrt
 
 #: Guards the cosine against a zero-norm latent (MICo's code uses the same constant).
 COSINE_EPS = 1e-9
@@ -24,12 +38,6 @@ COSINE_EPS = 1e-9
 def _check_pairs(name: str, x: th.Tensor, y: th.Tensor) -> None:
     if x.ndim != 2 or x.shape != y.shape:
         raise ValueError(f"{name}: expected two tensors of shape (batch, latent), got {tuple(x.shape)} and {tuple(y.shape)}")
-
-
-def _safe_sqrt(x: th.Tensor) -> th.Tensor:
-    """Square root with a zero (not infinite) gradient where ``x <= 0`` (``x`` is clamped at 0)."""
-    positive = x > 0
-    return th.where(positive, th.sqrt(th.where(positive, x, th.ones_like(x))), th.zeros_like(x))
 
 
 def cosine_similarity(x: th.Tensor, y: th.Tensor) -> th.Tensor:
@@ -49,7 +57,7 @@ def angular_distance(x: th.Tensor, y: th.Tensor) -> th.Tensor:
     :return: shape (B,)
     """
     cos = cosine_similarity(x, y)
-    return th.atan2(_safe_sqrt(1.0 - cos.pow(2)), cos)
+    return th.atan2(safe_sqrt(1.0 - cos.pow(2)), cos)
 
 
 def cosine_distance(x: th.Tensor, y: th.Tensor) -> th.Tensor:
@@ -176,3 +184,43 @@ def prediction_error(mu: th.Tensor, next_z: th.Tensor) -> th.Tensor:
         raise ValueError(f"prediction_error: prediction {tuple(mu.shape)} does not match next latent {tuple(next_z.shape)}")
     error = F.mse_loss(mu, next_z.expand_as(mu), reduction="none").mean(dim=-1)  # (B,) or (E, B)
     return error.mean(dim=0) if error.ndim == 2 else error
+
+
+#: What the target of a distance compares: the dynamics model's predicted next-latent Gaussians (DBC's W2 target), or
+#: the target encoder's latents of the sampled next observations (no dynamics model in the target).
+NEXT_LATENTS = ("predicted", "sampled")
+
+
+@dataclass(frozen=True)
+class BisimDistance:
+    """One latent distance of :class:`~sb3_dbc.objectives.BisimulationObjective`.
+
+    :param loss: the pair loss. For ``next_latents="predicted"``:
+        ``loss(z_i, z_j, r_i, r_j, mu_i, sigma_i, mu_j, sigma_j, discount, **options)``; for ``"sampled"``:
+        ``loss(z_i, z_j, r_i, r_j, next_i, next_j, discount, **options)``; a scalar tensor either way
+    :param next_latents: one of :data:`NEXT_LATENTS`
+    :param max_norm_ord: the norm (1 or 2) of the ball ``latent_max_norm`` projects onto, matching the distance; ``None``
+        if the distance ignores norms (then ``latent_max_norm`` is refused)
+    :param options: the distance's own options (``bisim_distance_kwargs``) and their defaults
+    """
+
+    loss: Callable[..., th.Tensor]
+    next_latents: str
+    max_norm_ord: int | None
+    options: Mapping[str, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.next_latents not in NEXT_LATENTS:
+            raise ValueError(f"Unknown next_latents {self.next_latents!r}; accepted: {', '.join(NEXT_LATENTS)}")
+        object.__setattr__(self, "options", MappingProxyType(dict(self.options)))
+
+
+#: Every distance ``bisim_distance`` accepts, by name.
+BISIM_DISTANCES: Mapping[str, BisimDistance] = MappingProxyType(
+    {
+        "smooth_l1_per_dim": BisimDistance(partial(bisimulation_loss, distance="smooth_l1_per_dim"), "predicted", 1),
+        "l1": BisimDistance(partial(bisimulation_loss, distance="l1"), "predicted", 1),
+        "mico": BisimDistance(mico_loss, "sampled", 2, {"beta": 0.1}),
+        "simsr": BisimDistance(simsr_loss, "sampled", None, {"reward_scale": 1.0}),
+    }
+)

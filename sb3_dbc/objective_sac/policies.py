@@ -1,4 +1,5 @@
-"""Policies of DBCSAC: SAC's actor and critics around one shared encoder trunk, routed as in DBC."""
+"""The policy of ObjectiveSAC (and so of every method here): SAC's actor and critics around one shared encoder trunk,
+routed as in DBC, and the auxiliary objective."""
 
 from typing import Any, ClassVar
 
@@ -17,7 +18,7 @@ from sb3_dbc.common.torch_layers import (
     SplitFeaturesExtractor,
     orthogonal_init,
 )
-from sb3_dbc.objectives import AuxiliaryObjective, BisimulationObjective
+from sb3_dbc.objectives import AuxiliaryObjective, NoAuxiliaryObjective
 
 
 class DBCActor(Actor):
@@ -78,7 +79,7 @@ class DBCPolicy(SACPolicy):
     - ``critic_target`` has its own encoder copy (the target encoder), updated by Polyak averaging.
     - ``aux_objective`` (e.g. dynamics model + reward decoder) lives here so the policy's state dict holds it.
 
-    Optimizers built here use ``lr_schedule(1)`` and ``optimizer_kwargs``; :class:`~sb3_dbc.DBCSAC` replaces them
+    Optimizers built here use ``lr_schedule(1)`` and ``optimizer_kwargs``; :class:`~sb3_dbc.ObjectiveSAC` replaces them
     with its per-network learning rates and betas.
 
     :param observation_space: observation space
@@ -102,8 +103,8 @@ class DBCPolicy(SACPolicy):
         authors' code, ``(-5, 2)`` in the paper's table
     :param ortho_init: initialise actor and critics as the authors do (orthogonal Linear weights, delta-orthogonal
         convs, zero biases) instead of PyTorch's defaults
-    :param aux_objective_class: the auxiliary objective (set by DBCSAC from its own arguments)
-    :param aux_objective_kwargs: its keyword arguments (set by DBCSAC)
+    :param aux_objective_class: the auxiliary objective (set by ObjectiveSAC from its objective arguments)
+    :param aux_objective_kwargs: its keyword arguments (set by ObjectiveSAC)
     """
 
     default_features_extractor_class: ClassVar[type[SplitFeaturesExtractor]] = DBCEncoder
@@ -131,7 +132,7 @@ class DBCPolicy(SACPolicy):
         n_critics: int = 2,
         log_std_bounds: tuple[float, float] = (-10.0, 2.0),
         ortho_init: bool = True,
-        aux_objective_class: type[AuxiliaryObjective] = BisimulationObjective,
+        aux_objective_class: type[AuxiliaryObjective] = NoAuxiliaryObjective,
         aux_objective_kwargs: dict[str, Any] | None = None,
     ):
         if features_extractor_class is None:
@@ -185,7 +186,9 @@ class DBCPolicy(SACPolicy):
         self.critic_target = self.make_critic(features_extractor=None)
         self.critic_target.load_state_dict(self.critic.state_dict())
         self.critic_target.set_training_mode(False)
-        self.aux_objective = self.aux_objective_class(encoder.features_dim, self.action_space, **self.aux_objective_kwargs)
+        self.aux_objective = self.aux_objective_class(
+            encoder.features_dim, self.action_space, observation_space=self.observation_space, **self.aux_objective_kwargs
+        )
 
         def make_optimizer(params: list[nn.Parameter]) -> th.optim.Optimizer | None:
             return self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs) if params else None
@@ -229,7 +232,7 @@ class DBCPolicy(SACPolicy):
         super().set_training_mode(mode)
         self.aux_objective.train(mode)
 
-    # --- Pieces DBCSAC.train() composes, so each batch goes through the conv trunk once ---
+    # --- Pieces ObjectiveSAC.train() composes, so each batch goes through the conv trunk once ---
 
     def preprocess(self, obs: th.Tensor) -> th.Tensor:
         """SB3's preprocessing (uint8 images -> floats in [0, 1]), in the conv trunk's memory layout."""

@@ -1,0 +1,46 @@
+"""ContrastiveSAC: the DBC paper's "Contrastive" baseline (CPC / InfoNCE of the next latent)."""
+
+from typing import Any
+
+from stable_baselines3.common.type_aliases import GymEnv
+
+from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objectives import ContrastiveObjective
+
+
+class ContrastiveSAC(ObjectiveSAC):
+    """The paper's "Contrastive" baseline: CPC (InfoNCE) of the next latent from the latent and action.
+
+    Objective: :class:`~sb3_dbc.objectives.ContrastiveObjective`: a predictor ``W(z, a)`` scored against the batch's
+    next latents (``s_ij = W(z_i, a_i) . k_j / temperature``), cross-entropy with the diagonal as positives.
+
+    Logged: ``contrastive_loss``, ``contrastive_accuracy`` and the SAC keys.
+
+    :param policy: ``"CnnPolicy"``, ``"MlpPolicy"`` or a policy class
+    :param env: the environment
+    :param args: :class:`~sb3_dbc.ObjectiveSAC`'s positional arguments after ``env``
+    :param contrastive_coef: weight of the InfoNCE loss
+    :param temperature: divides the scores
+    :param contrastive_keys: ``"target"`` (target-encoder next latents) or ``"online"`` (online encoder, detached)
+    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments
+    """
+
+    objective_class = ContrastiveObjective
+
+    def __init__(
+        self,
+        policy: str | type[DBCPolicy],
+        env: GymEnv | str,
+        *args: Any,
+        contrastive_coef: float = 1.0,
+        temperature: float = 1.0,
+        contrastive_keys: str = "target",
+        **kwargs: Any,
+    ) -> None:
+        self.contrastive_coef = contrastive_coef
+        self.temperature = temperature
+        self.contrastive_keys = contrastive_keys
+        super().__init__(policy, env, *args, **kwargs)
+
+    def _objective_kwargs(self) -> dict[str, Any]:
+        return dict(contrastive_coef=self.contrastive_coef, temperature=self.temperature, keys=self.contrastive_keys)

@@ -1,0 +1,48 @@
+"""DeepMDPSAC: DeepMDP's latent transition and reward losses on DBC's agent."""
+
+from typing import Any
+
+from stable_baselines3.common.type_aliases import GymEnv
+
+from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objectives import DeepMDPObjective
+
+
+class DeepMDPSAC(ObjectiveSAC):
+    """DeepMDP (Gelada et al. 2019) on DBC's agent: latent transition and reward losses, no bisimulation term.
+
+    Objective: :class:`~sb3_dbc.objectives.DeepMDPObjective`, with DBC's dynamics head (``transition_model``,
+    ``ensemble_size`` keep DBCSAC's meaning and defaults) and a reward model on ``(z, a)``
+    (``reward_input="latent_action"``) or DBC's reward decoder on the predicted next latent (``"next_latent"``:
+    then this is exactly DBCSAC with the bisimulation term removed).
+
+    Logged: ``transition_loss``, ``reward_loss`` and the SAC keys.
+
+    :param policy: ``"CnnPolicy"``, ``"MlpPolicy"`` or a policy class
+    :param env: the environment
+    :param args: :class:`~sb3_dbc.ObjectiveSAC`'s positional arguments after ``env``
+    :param reward_input: ``"latent_action"`` (DeepMDP) or ``"next_latent"`` (DBC's reward decoder)
+    :param transition_model: ``"probabilistic"``, ``"deterministic"`` or ``"ensemble"``
+    :param ensemble_size: members of the ensemble
+    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments
+    """
+
+    objective_class = DeepMDPObjective
+
+    def __init__(
+        self,
+        policy: str | type[DBCPolicy],
+        env: GymEnv | str,
+        *args: Any,
+        reward_input: str = "latent_action",
+        transition_model: str = "probabilistic",
+        ensemble_size: int = 5,
+        **kwargs: Any,
+    ) -> None:
+        self.reward_input = reward_input
+        self.transition_model = transition_model
+        self.ensemble_size = ensemble_size
+        super().__init__(policy, env, *args, **kwargs)
+
+    def _objective_kwargs(self) -> dict[str, Any]:
+        return dict(transition_model=self.transition_model, ensemble_size=self.ensemble_size, reward_input=self.reward_input)

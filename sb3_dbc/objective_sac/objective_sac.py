@@ -1,0 +1,622 @@
+"""ObjectiveSAC: SAC with one encoder shared by actor and critic, trained by the TD loss and an auxiliary objective.
+
+The scaffold every method of this package is built on (:class:`~sb3_dbc.DBCSAC` and the comparison methods of
+:mod:`sb3_dbc.baselines` are its subclasses, each naming its objective), and a method of its own: any
+:class:`~sb3_dbc.objectives.AuxiliaryObjective`, by name or class, with its keyword arguments.
+"""
+
+import importlib
+import inspect
+from collections import defaultdict
+from typing import Any, ClassVar, TypeVar
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, ReplayBufferSamples, Schedule
+from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
+from torch.nn import functional as F
+
+from sb3_dbc.buffers import FrameStackReplayBuffer, frame_stack_from_env
+from sb3_dbc.common.checks import check_choice, check_int, check_keys, check_number
+from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy
+from sb3_dbc.objectives import OBJECTIVES, AuxiliaryObjective, LatentBatch
+
+SelfObjectiveSAC = TypeVar("SelfObjectiveSAC", bound="ObjectiveSAC")
+
+#: Accepted values of ``update_order``.
+UPDATE_ORDERS = ("fused", "sequential")
+#: The optimizer groups, each with its own learning rate (``<group>_lr``) and Adam betas (``<group>_betas``).
+OPTIMIZER_GROUPS = ("actor", "critic", "encoder", "dynamics", "ent_coef")
+#: Arguments of the encoder's auxiliary optimizer and the objective's optimizer: refused for an objective that
+#: trains nothing (``trains_encoder = False``), whose optimizers would never step.
+AUX_OPTIMIZER_ARGUMENTS = ("encoder_lr", "encoder_betas", "dynamics_lr", "dynamics_betas", "dynamics_weight_decay")
+#: The objective arguments the policy passes itself.
+_POLICY_SUPPLIED = ("self", "latent_dim", "action_space", "observation_space")
+
+
+def resolve_objective(objective: str | type[AuxiliaryObjective]) -> type[AuxiliaryObjective]:
+    """The objective class named by ``objective``: a key of :data:`~sb3_dbc.objectives.OBJECTIVES`, an import path
+    ``"package.module:ClassName"`` (for YAML files), or an :class:`~sb3_dbc.objectives.AuxiliaryObjective` subclass."""
+    if isinstance(objective, str) and ":" in objective:
+        module_name, _, class_name = objective.partition(":")
+        try:
+            objective = getattr(importlib.import_module(module_name), class_name)
+        except (ImportError, AttributeError) as error:
+            raise ValueError(f"objective {objective!r} cannot be imported ({error})") from error
+    elif isinstance(objective, str):
+        objective = OBJECTIVES[check_choice("objective", objective, OBJECTIVES)]
+    if not (isinstance(objective, type) and issubclass(objective, AuxiliaryObjective)):
+        raise ValueError(
+            f"objective must be one of {', '.join(OBJECTIVES)}, 'module:Class' or an AuxiliaryObjective subclass, "
+            f"got {objective!r}"
+        )
+    return objective
+
+
+def _check_ent_coef(ent_coef: Any) -> None:
+    accepted = f"ent_coef must be a number >= 0, 'auto' or 'auto_<initial value > 0>', got {ent_coef!r}"
+    if isinstance(ent_coef, str):
+        if ent_coef == "auto":
+            return
+        try:
+            initial = float(ent_coef.split("_", 1)[1]) if ent_coef.startswith("auto_") else None
+        except ValueError:
+            initial = None
+        if initial is None or not initial > 0:
+            raise ValueError(accepted)
+    elif isinstance(ent_coef, bool) or not isinstance(ent_coef, (int, float)) or not ent_coef >= 0:
+        raise ValueError(accepted)
+
+
+class ObjectiveSAC(SAC):
+    """SAC on a shared encoder with an auxiliary representation objective (DBC's agent, any objective).
+
+    One gradient step (a global counter ``_n_updates`` drives every schedule, across ``train()`` calls):
+
+    1. critic: soft TD loss on the encoder latent; the critic optimizer steps the Q heads and the encoder;
+    2. encoder + objective: the objective's loss on a :class:`~sb3_dbc.objectives.LatentBatch`; the encoder
+       optimizer and the objective's optimizer (``dynamics_*`` settings) step;
+    3. every ``actor_update_freq`` updates: actor and entropy coefficient, on detached trunk features;
+    4. every ``target_update_interval`` updates: Q heads -> target with ``tau``, encoder -> target encoder with
+       ``encoder_tau``, and the objective's own targets (:meth:`AuxiliaryObjective.update_targets`).
+
+    A loss without gradient (:class:`~sb3_dbc.objectives.NoAuxiliaryObjective`) skips step 2's backward pass and
+    optimizer steps.
+
+    ``update_order="sequential"`` evaluates every loss at the parameters the DBC authors' code uses (three conv
+    passes over the observations and three over the next observations per update). ``"fused"`` (default) makes one
+    conv pass over the observations (with gradient) and two over the next observations (online and target encoder,
+    no gradient), and takes both the critic and the auxiliary gradient from the one forward pass, kept apart for
+    their own optimizers: the auxiliary gradient and its transition target then come from the pre-critic-step
+    encoder, and the actor reads the pre-step conv features (its heads are current). Losses, gradient routing,
+    optimizers and schedule are the same.
+
+    The objective: ``objective`` (a name of :data:`~sb3_dbc.objectives.OBJECTIVES`, ``"module:Class"`` or a class)
+    with ``objective_kwargs``, or the same as ``policy_kwargs["aux_objective_class"]`` /
+    ``["aux_objective_kwargs"]``. The policy builds it as ``objective(latent_dim, action_space, observation_space,
+    **objective_kwargs)``; an objective with a ``discount`` argument gets ``gamma`` unless ``objective_kwargs``
+    sets it. A subclass names its objective in :attr:`objective_class` and builds its arguments in
+    :meth:`_objective_kwargs`; it refuses ``objective`` and ``objective_kwargs``.
+
+    :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.DBCEncoder`), ``"MlpPolicy"`` (state vectors), or a class
+    :param env: the environment (Box observations and actions)
+    :param learning_rate: default learning rate of every network (float or schedule)
+    :param buffer_size: replay capacity
+    :param learning_starts: random steps before learning
+    :param batch_size: minibatch size (>= the objective's ``min_batch_size``: 2 for pair losses)
+    :param tau: Polyak rate of the target Q heads (the DBC authors' ``critic_tau``)
+    :param gamma: discount (also the objective's discount)
+    :param train_freq: update every ``train_freq`` steps (or ``(n, "episode")``)
+    :param gradient_steps: gradient steps per rollout (-1: as many as environment steps)
+    :param action_noise: action noise
+    :param replay_buffer_class: replay buffer class; ``None`` picks ``FrameStackReplayBuffer`` for image
+        observations from an env that exposes ``frame_channels`` and ``num_stack`` (see :func:`sb3_dbc.make_dmc_env`),
+        else SB3's choice
+    :param replay_buffer_kwargs: replay buffer keyword arguments
+    :param optimize_memory_usage: SB3's memory-efficient replay buffer variant
+    :param n_steps: n-step returns (SB3 meaning)
+    :param ent_coef: entropy coefficient, ``"auto_<init>"`` to learn it (init 0.1 as in the DBC authors' code)
+    :param target_update_interval: update the targets every this many gradient steps (global count)
+    :param target_entropy: target entropy (``"auto"``: ``-dim(A)``)
+    :param use_sde: gSDE exploration
+    :param sde_sample_freq: gSDE noise resampling frequency
+    :param use_sde_at_warmup: gSDE during warm-up
+    :param encoder_tau: Polyak rate of the target encoder
+    :param actor_update_freq: update the actor and entropy coefficient every this many gradient steps
+    :param actor_lr: actor learning rate (``None``: ``learning_rate``)
+    :param critic_lr: critic (Q heads + encoder, TD loss) learning rate (``None``: ``learning_rate``)
+    :param encoder_lr: encoder (auxiliary loss) learning rate (``None``: ``learning_rate``)
+    :param dynamics_lr: learning rate of the objective's own networks (DBC's dynamics model and reward decoder, a
+        decoder, a predictor...; ``None``: ``learning_rate``)
+    :param ent_coef_lr: entropy coefficient learning rate
+    :param actor_betas: Adam betas of the actor optimizer
+    :param critic_betas: Adam betas of the critic optimizer
+    :param encoder_betas: Adam betas of the encoder optimizer
+    :param dynamics_betas: Adam betas of the objective's optimizer
+    :param ent_coef_betas: Adam betas of the entropy coefficient optimizer
+    :param dynamics_weight_decay: weight decay of the objective's optimizer (the other optimizers take
+        ``weight_decay`` from ``policy_kwargs['optimizer_kwargs']`` if given)
+    :param update_order: ``"fused"`` (one conv pass per batch) or ``"sequential"`` (the DBC authors' evaluation order)
+    :param stats_window_size: rollout logging window
+    :param tensorboard_log: tensorboard log folder
+    :param policy_kwargs: policy keyword arguments (``net_arch``, ``features_extractor_kwargs``, ``log_std_bounds``, ...)
+    :param verbose: verbosity
+    :param seed: random seed
+    :param device: ``"cpu"``, ``"cuda"``, ``"auto"``
+    :param _init_setup_model: build the networks now
+    :param objective: the auxiliary objective (not with a subclass that names its own)
+    :param objective_kwargs: its keyword arguments
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"CnnPolicy": CnnPolicy, "MlpPolicy": MlpPolicy}
+    policy: DBCPolicy
+    actor: DBCActor
+    #: The objective a subclass trains (``None``: the ``objective`` argument picks it).
+    objective_class: ClassVar[type[AuxiliaryObjective] | None] = None
+
+    def __init__(
+        self,
+        policy: str | type[DBCPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 1e-3,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 1000,
+        batch_size: int = 128,
+        tau: float = 0.01,
+        gamma: float = 0.99,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        ent_coef: str | float = "auto_0.1",
+        target_update_interval: int = 2,
+        target_entropy: str | float = "auto",
+        use_sde: bool = False,
+        sde_sample_freq: int = -1,
+        use_sde_at_warmup: bool = False,
+        encoder_tau: float = 0.05,
+        actor_update_freq: int = 2,
+        actor_lr: float | Schedule | None = None,
+        critic_lr: float | Schedule | None = None,
+        encoder_lr: float | Schedule | None = None,
+        dynamics_lr: float | Schedule | None = None,
+        ent_coef_lr: float | Schedule = 1e-4,
+        actor_betas: tuple[float, float] = (0.9, 0.999),
+        critic_betas: tuple[float, float] = (0.9, 0.999),
+        encoder_betas: tuple[float, float] = (0.9, 0.999),
+        dynamics_betas: tuple[float, float] = (0.9, 0.999),
+        ent_coef_betas: tuple[float, float] = (0.5, 0.999),
+        dynamics_weight_decay: float = 1e-7,
+        update_order: str = "fused",
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+        objective: str | type[AuxiliaryObjective] | None = None,
+        objective_kwargs: dict[str, Any] | None = None,
+    ):
+        policy_kwargs = dict(policy_kwargs or {})
+        self.objective, self.objective_kwargs = self._choose_objective(objective, objective_kwargs, policy_kwargs)
+        self.encoder_tau = encoder_tau
+        self.actor_update_freq = actor_update_freq
+        self.actor_lr, self.critic_lr, self.encoder_lr, self.dynamics_lr = actor_lr, critic_lr, encoder_lr, dynamics_lr
+        self.ent_coef_lr = ent_coef_lr
+        self.actor_betas, self.critic_betas, self.encoder_betas = actor_betas, critic_betas, encoder_betas
+        self.dynamics_betas, self.ent_coef_betas = dynamics_betas, ent_coef_betas
+        self.dynamics_weight_decay = dynamics_weight_decay
+        self.update_order = update_order
+        self._check_arguments(env, batch_size, tau, gamma, learning_rate, target_update_interval, policy_kwargs, ent_coef)
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            ent_coef=ent_coef,
+            target_update_interval=target_update_interval,
+            target_entropy=target_entropy,
+            use_sde=use_sde,
+            sde_sample_freq=sde_sample_freq,
+            use_sde_at_warmup=use_sde_at_warmup,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        if _init_setup_model:
+            self._setup_model()
+
+    # ------------------------------------------------------------------------------------------------------------
+    # Construction
+    # ------------------------------------------------------------------------------------------------------------
+
+    def _choose_objective(
+        self, objective: Any, objective_kwargs: dict[str, Any] | None, policy_kwargs: dict[str, Any]
+    ) -> tuple[type[AuxiliaryObjective] | None, dict[str, Any]]:
+        """The objective class and its user-given arguments; takes the ``aux_objective_*`` entries out of
+        ``policy_kwargs`` (the policy receives them from :meth:`_setup_model`)."""
+        in_policy_kwargs = {
+            key: policy_kwargs.pop(key) for key in ("aux_objective_class", "aux_objective_kwargs") if key in policy_kwargs
+        }
+        fixed = type(self).objective_class
+        if fixed is not None:
+            given = [
+                name for name, value in (("objective", objective), ("objective_kwargs", objective_kwargs)) if value is not None
+            ]
+            given += [f"policy_kwargs[{key!r}]" for key in in_policy_kwargs]
+            if given:
+                raise TypeError(
+                    f"{type(self).__name__} trains {fixed.__name__}, configured by its own arguments; remove "
+                    f"{', '.join(given)} (ObjectiveSAC takes any objective)"
+                )
+            return fixed, {}
+        if in_policy_kwargs:
+            if objective is not None or objective_kwargs is not None:
+                raise ValueError("Give the objective either as objective/objective_kwargs or in policy_kwargs, not both")
+            objective = in_policy_kwargs.get("aux_objective_class")
+            objective_kwargs = in_policy_kwargs.get("aux_objective_kwargs")
+        if objective is None:
+            return None, {}  # only valid for a model that load() fills in (checked in _setup_model)
+        objective = resolve_objective(objective)
+        objective_kwargs = dict(objective_kwargs or {})
+        accepted = [name for name in inspect.signature(objective.__init__).parameters if name not in _POLICY_SUPPLIED]
+        check_keys(f"objective_kwargs of {objective.__name__}", objective_kwargs, accepted)
+        return objective, objective_kwargs
+
+    def _objective_kwargs(self) -> dict[str, Any]:
+        """The objective's keyword arguments (a subclass builds them from its own arguments)."""
+        return dict(self.objective_kwargs)
+
+    def _check_arguments(
+        self,
+        env: Any,
+        batch_size: Any,
+        tau: float,
+        gamma: float,
+        learning_rate: Any,
+        target_update_interval: Any,
+        policy_kwargs: dict[str, Any],
+        ent_coef: Any,
+    ) -> None:
+        """Reject bad input at construction (before any network or buffer is built), naming the value and what is
+        accepted. The objective's own arguments are checked by the objective."""
+        name = type(self).__name__
+        observation_space = getattr(env, "observation_space", None)
+        if observation_space is not None and not isinstance(observation_space, spaces.Box):
+            raise ValueError(f"{name} needs a Box observation space (an image or a vector), got {observation_space}")
+        action_space = getattr(env, "action_space", None)
+        if action_space is not None and not isinstance(action_space, spaces.Box):
+            raise ValueError(f"{name} needs a continuous (Box) action space, got {action_space}")
+        min_batch_size = 1 if self.objective is None else self.objective.min_batch_size
+        check_int("batch_size", batch_size, min_batch_size, why=" (the objective compares pairs)" if min_batch_size > 1 else "")
+        check_int("actor_update_freq", self.actor_update_freq, 1)
+        check_int("target_update_interval", target_update_interval, 1)
+        for arg, value in (("tau", tau), ("encoder_tau", self.encoder_tau), ("gamma", gamma)):
+            check_number(arg, value, 0, 1)
+        check_number("dynamics_weight_decay", self.dynamics_weight_decay, 0)
+        _check_ent_coef(ent_coef)
+        check_choice("update_order", self.update_order, UPDATE_ORDERS)
+        lrs = {"learning_rate": learning_rate, "ent_coef_lr": self.ent_coef_lr}
+        lrs.update({f"{group}_lr": getattr(self, f"{group}_lr") for group in ("actor", "critic", "encoder", "dynamics")})
+        for arg, value in lrs.items():
+            if isinstance(value, (int, float)) and not value > 0:
+                raise ValueError(f"{arg} must be > 0 (or a schedule), got {value}")
+        for group in OPTIMIZER_GROUPS:
+            betas = getattr(self, f"{group}_betas")
+            if len(betas) != 2 or not all(0.0 <= b < 1.0 for b in betas):
+                raise ValueError(f"{group}_betas must be two numbers in [0, 1), got {betas}")
+        if self.objective is not None and not self.objective.trains_encoder:
+            defaults = inspect.signature(ObjectiveSAC.__init__).parameters
+            unused = [arg for arg in AUX_OPTIMIZER_ARGUMENTS if getattr(self, arg) != defaults[arg].default]
+            if unused:
+                raise TypeError(
+                    f"{name} trains no auxiliary objective ({self.objective.__name__}), so {', '.join(unused)} "
+                    "would configure optimizers that never step; remove them"
+                )
+        if "betas" in (policy_kwargs.get("optimizer_kwargs") or {}):
+            raise ValueError("Set Adam betas per network (actor_betas, critic_betas, ...), not in optimizer_kwargs")
+
+    def _setup_model(self) -> None:
+        if self.objective is None:
+            raise ValueError(
+                f"{type(self).__name__} needs an objective: objective=<one of {', '.join(OBJECTIVES)}, 'module:Class' "
+                "or an AuxiliaryObjective subclass>"
+            )
+        self._maybe_use_frame_stack_buffer()
+        objective_kwargs = self._objective_kwargs()
+        if "discount" in inspect.signature(self.objective.__init__).parameters:
+            objective_kwargs.setdefault("discount", self.gamma)
+        # The objective is built inside the policy (so its state dict holds it) but configured here; the user's
+        # policy_kwargs stay as given, so that is what gets saved.
+        user_policy_kwargs = self.policy_kwargs
+        self.policy_kwargs = {
+            **user_policy_kwargs,
+            "aux_objective_class": self.objective,
+            "aux_objective_kwargs": objective_kwargs,
+        }
+        try:
+            super()._setup_model()  # replay buffer, policy, aliases, entropy coefficient
+        finally:
+            self.policy_kwargs = user_policy_kwargs
+        self._setup_optimizers()
+
+    def _maybe_use_frame_stack_buffer(self) -> None:
+        """Pick FrameStackReplayBuffer (each frame stored once) for the frame-stacked pixel envs of make_dmc_env."""
+        if self.replay_buffer_class is not None or self.env is None or self.n_steps > 1 or self.optimize_memory_usage:
+            return
+        if not is_image_space(self.observation_space, check_channels=False):
+            return
+        layout = frame_stack_from_env(self.env)
+        if layout is None:
+            return
+        self.replay_buffer_class = FrameStackReplayBuffer
+        detected = {"frame_stack": layout[0], "frame_channels": layout[1]}
+        self.replay_buffer_kwargs = {**detected, **self.replay_buffer_kwargs}
+
+    def _setup_optimizers(self) -> None:
+        """One optimizer per network group, each with its own learning-rate schedule and betas."""
+        default = self.learning_rate
+        lrs = {
+            "actor": self.actor_lr,
+            "critic": self.critic_lr,
+            "encoder": self.encoder_lr,
+            "dynamics": self.dynamics_lr,
+            "ent_coef": self.ent_coef_lr,
+        }
+        self._lr_schedules = {group: FloatSchedule(default if lr is None else lr) for group, lr in lrs.items()}
+        optimizer_class = self.policy.optimizer_class
+        takes_betas = "betas" in inspect.signature(optimizer_class).parameters
+
+        def make(group: str, params: list, **extra: Any) -> th.optim.Optimizer | None:
+            if not params:
+                return None
+            kwargs = {**self.policy.optimizer_kwargs, **extra}
+            if takes_betas:
+                kwargs["betas"] = tuple(getattr(self, f"{group}_betas"))
+            lr = self._lr_schedules[group](1)
+            if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & set(kwargs):
+                # The same Adam update in one fused kernel per tensor (about 3x faster on CPU); older torch
+                # versions support it on CUDA only and refuse it elsewhere, then the default implementation runs.
+                try:
+                    return optimizer_class(params, lr=lr, fused=True, **kwargs)
+                except RuntimeError:
+                    pass
+            return optimizer_class(params, lr=lr, **kwargs)
+
+        self.actor.optimizer = make("actor", self.policy.actor_parameters())  # type: ignore[assignment]
+        self.critic.optimizer = make("critic", list(self.critic.parameters()))  # type: ignore[assignment]
+        self.policy.encoder_optimizer = make("encoder", list(self.policy.encoder.parameters()))
+        self.policy.aux_optimizer = make(
+            "dynamics", list(self.policy.aux_objective.parameters()), weight_decay=self.dynamics_weight_decay
+        )
+        if self.ent_coef_optimizer is not None:
+            # SB3 optimizes log(alpha) with Adam; only the learning rate and betas change.
+            self.ent_coef_optimizer = th.optim.Adam(
+                [self.log_ent_coef], lr=self._lr_schedules["ent_coef"](1), betas=tuple(self.ent_coef_betas)
+            )
+
+    def _optimizers(self) -> dict[str, th.optim.Optimizer]:
+        optimizers = {
+            "actor": self.actor.optimizer,
+            "critic": self.critic.optimizer,
+            "encoder": self.policy.encoder_optimizer,
+            "dynamics": self.policy.aux_optimizer,
+            "ent_coef": self.ent_coef_optimizer,
+        }
+        return {group: opt for group, opt in optimizers.items() if opt is not None}
+
+    def _update_learning_rates(self) -> None:
+        progress = self._current_progress_remaining
+        self.logger.record("train/learning_rate", self.lr_schedule(progress))
+        for group, optimizer in self._optimizers().items():
+            update_learning_rate(optimizer, self._lr_schedules[group](progress))
+
+    # ------------------------------------------------------------------------------------------------------------
+    # Training
+    # ------------------------------------------------------------------------------------------------------------
+
+    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rates()
+        logs: dict[str, list[th.Tensor]] = defaultdict(list)
+        for _ in range(gradient_steps):
+            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            for key, value in self._gradient_step(replay_data).items():
+                logs[key].append(value)
+            self._n_updates += 1  # the global counter behind the actor and target schedules
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for key, values in logs.items():  # one device sync per key and train() call
+            self.logger.record(f"train/{key}", th.stack(values).mean().item())
+
+    def _gradient_step(self, data: ReplayBufferSamples) -> dict[str, th.Tensor]:
+        step = self._n_updates
+        discounts = data.discounts if data.discounts is not None else self.gamma
+        if self.use_sde:
+            self.actor.reset_noise()
+        ent_coef = th.exp(self.log_ent_coef.detach()) if self.ent_coef_optimizer is not None else self.ent_coef_tensor
+        encoder = self.policy.encoder
+        obs = self.policy.preprocess(data.observations)
+        next_obs = self.policy.preprocess(data.next_observations)
+
+        # Encode next observations without gradient: the online trunk (the actor's next action, the transition
+        # target) and the target encoder (the target Q heads).
+        with th.no_grad():
+            next_h = encoder.trunk(next_obs)
+            target_next_z = self.policy.target_encoder(next_obs)
+            target_q = self._soft_td_target(data, next_h, target_next_z, ent_coef, discounts)
+        h = encoder.trunk(obs)  # (B, trunk_dim), with gradient: the only conv pass over obs in "fused" order
+        z = encoder.head(h)
+        critic_loss = self._critic_loss(z, data.actions, target_q)
+
+        if self.update_order == "fused":
+            with th.no_grad():
+                next_z = encoder.head(next_h)
+            aux = self.policy.aux_objective(self._latent_batch(data, obs, z, next_z, target_next_z, discounts))
+            self._critic_and_encoder_steps(critic_loss, aux["loss"])
+        else:
+            self._step(critic_loss, [self.critic.optimizer])
+            # The authors re-encode after the critic step: obs with gradient, next_obs as the transition target.
+            h = encoder.trunk(obs)
+            with th.no_grad():
+                next_z = encoder(next_obs)
+            aux = self.policy.aux_objective(self._latent_batch(data, obs, encoder.head(h), next_z, target_next_z, discounts))
+            self._step(aux["loss"], [self.policy.encoder_optimizer, self.policy.aux_optimizer])
+
+        metrics = {key: value for key, value in aux.items() if key != "loss"}
+        metrics.update(critic_loss=critic_loss.detach(), ent_coef=ent_coef.detach().reshape(()))
+        metrics["latent_norm"] = z.detach().abs().sum(dim=1).mean()
+
+        if step % self.actor_update_freq == 0:
+            if self.update_order == "sequential":
+                with th.no_grad():
+                    h = encoder.trunk(obs)  # the authors' actor sees the convs after the encoder step
+            metrics.update(self._update_actor_and_alpha(h.detach()))
+        if step % self.target_update_interval == 0:
+            self._update_targets()
+        return metrics
+
+    # --- Critic ---
+
+    def _soft_td_target(
+        self, data: ReplayBufferSamples, next_h: th.Tensor, target_next_z: th.Tensor, ent_coef: th.Tensor, discounts
+    ) -> th.Tensor:
+        """``r + (1 - done) * gamma * (min_k Qbar_k(zbar', a') - alpha * log pi(a' | s'))``, ``a' ~ pi(s')``."""
+        next_actions, next_log_prob = self.actor.action_log_prob_from_trunk(next_h)
+        next_q = self.policy.q_values(self.critic_target, target_next_z, next_actions).min(dim=1, keepdim=True).values
+        next_q = next_q - ent_coef * next_log_prob.reshape(-1, 1)
+        return data.rewards + (1 - data.dones) * discounts * next_q
+
+    def _critic_loss(self, z: th.Tensor, actions: th.Tensor, target_q: th.Tensor) -> th.Tensor:
+        # SB3's 0.5 * sum of MSEs (the authors sum without 0.5: a constant factor that Adam removes).
+        current_q = self.policy.q_values(self.critic, z, actions)  # (B, n_critics)
+        return 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))  # type: ignore[return-value]
+
+    def _latent_batch(self, data, obs, z, next_z, target_next_z, discounts) -> LatentBatch:
+        return LatentBatch(z, next_z, target_next_z, data.actions, data.rewards, data.dones, discounts, observations=obs)
+
+    @staticmethod
+    def _step(loss: th.Tensor, optimizers: list[th.optim.Optimizer | None]) -> None:
+        if not loss.requires_grad:
+            return  # a constant loss (no auxiliary objective, update_order="sequential"): nothing to step
+        active = [opt for opt in optimizers if opt is not None]
+        for opt in active:
+            opt.zero_grad()
+        loss.backward()
+        for opt in active:
+            opt.step()
+
+    def _critic_and_encoder_steps(self, critic_loss: th.Tensor, aux_loss: th.Tensor) -> None:
+        """Both gradients from one forward pass, kept apart: the critic optimizer steps the Q heads and encoder with
+        the TD gradient, then the encoder and dynamics optimizers step with the auxiliary gradient (skipped when the
+        auxiliary loss carries no gradient)."""
+        if not aux_loss.requires_grad:
+            # A constant auxiliary loss has no gradient: only the critic (Q heads and encoder) learns.
+            self._step(critic_loss, [self.critic.optimizer])
+            return
+        encoder_params = list(self.policy.encoder.parameters())
+        optimizers = [self.critic.optimizer, self.policy.encoder_optimizer, self.policy.aux_optimizer]
+        for opt in optimizers:
+            if opt is not None:
+                opt.zero_grad()
+        aux_loss.backward(retain_graph=True)
+        aux_grads = [p.grad for p in encoder_params]
+        for p in encoder_params:
+            p.grad = None
+        critic_loss.backward()
+        self.critic.optimizer.step()
+        for p, grad in zip(encoder_params, aux_grads, strict=True):
+            p.grad = grad
+        self.policy.encoder_optimizer.step()
+        if self.policy.aux_optimizer is not None:
+            self.policy.aux_optimizer.step()
+
+    # --- Actor and entropy coefficient ---
+
+    def _update_actor_and_alpha(self, h: th.Tensor) -> dict[str, th.Tensor]:
+        """SAC's actor and temperature losses on detached trunk features ``h`` (the encoder gets no gradient)."""
+        ent_coef = th.exp(self.log_ent_coef.detach()) if self.ent_coef_optimizer is not None else self.ent_coef_tensor
+        actions_pi, log_prob = self.actor.action_log_prob_from_trunk(h)
+        log_prob = log_prob.reshape(-1, 1)
+        with th.no_grad():
+            z = self.policy.encoder.head(h)  # the critic's latent, as in critic(obs, pi, detach_encoder=True)
+        # Gradient to the actions only: the critic's weights need none here.
+        self.critic.requires_grad_(False)
+        try:
+            min_q = self.policy.q_values(self.critic, z, actions_pi).min(dim=1, keepdim=True).values
+        finally:
+            self.critic.requires_grad_(True)
+        actor_loss = (ent_coef * log_prob - min_q).mean()
+        self._step(actor_loss, [self.actor.optimizer])
+        metrics = {"actor_loss": actor_loss.detach()}
+        if self.ent_coef_optimizer is not None:
+            ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()  # type: ignore[operator]
+            self._step(ent_coef_loss, [self.ent_coef_optimizer])
+            metrics["ent_coef_loss"] = ent_coef_loss.detach()
+        return metrics
+
+    # --- Targets ---
+
+    def _update_targets(self) -> None:
+        q_heads = [p for name, p in self.critic.named_parameters() if not name.startswith("features_extractor.")]
+        q_heads_target = [p for name, p in self.critic_target.named_parameters() if not name.startswith("features_extractor.")]
+        polyak_update(q_heads, q_heads_target, self.tau)
+        polyak_update(self.policy.encoder.parameters(), self.policy.target_encoder.parameters(), self.encoder_tau)
+        polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
+        self.policy.aux_objective.update_targets()  # the objective's own targets, if it has any
+
+    # ------------------------------------------------------------------------------------------------------------
+    # Learning and saving
+    # ------------------------------------------------------------------------------------------------------------
+
+    def learn(
+        self: SelfObjectiveSAC,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfObjectiveSAC:
+        """SB3's ``learn``; the tensorboard run is named after the class unless ``tb_log_name`` is given."""
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=type(self).__name__ if tb_log_name is None else tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_lr_schedules"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, torch_variables = super()._get_torch_save_params()
+        state_dicts.append("policy.encoder_optimizer")
+        if self.policy.aux_optimizer is not None:
+            state_dicts.append("policy.aux_optimizer")
+        return state_dicts, torch_variables
