@@ -3,8 +3,10 @@
 What this module adds to rl_zoo3 2.9.x (importing it registers the env ids; :func:`register_zoo` does the rest):
 
 * ``"dbcsac"`` in ``rl_zoo3.utils.ALGOS`` (the dict ``train``, ``enjoy`` and the experiment manager all share),
-  with an Optuna sampler and converter for DBCSAC's own parameters in ``rl_zoo3.hyperparams_opt``; likewise the
-  comparison methods of :mod:`sb3_dbc.baselines` under the names of ``sb3_dbc.baselines.BASELINES``
+  with an Optuna sampler and converter for DBCSAC's own parameters in ``rl_zoo3.hyperparams_opt``; likewise
+  ``"objectivesac"`` (:class:`~sb3_dbc.ObjectiveSAC`, any objective: YAML keys ``objective`` and
+  ``objective_kwargs``) and the comparison methods of :mod:`sb3_dbc.baselines` under the names of
+  ``sb3_dbc.baselines.BASELINES``
   (``"encodersac"``, ``"reconstructionsac"``, ...), whose sampler searches the SAC knobs they share.
 * Gymnasium ids with a fixed distractor, one pair per registered ``sb3_dbc/<domain>-<task>-v0`` id:
   ``sb3_dbc/<domain>-<task>-ideal_gas-v0`` and ``sb3_dbc/<domain>-<task>-video-v0``. rl_zoo3 looks hyperparameters
@@ -74,7 +76,7 @@ def register_zoo() -> None:
     HYPERPARAMS_CONVERTER["dbcsac"] = convert_dbcsac_params
     from sb3_dbc.baselines import BASELINES
 
-    for name, algo_class in BASELINES.items():
+    for name, algo_class in {"objectivesac": sb3_dbc.ObjectiveSAC, **BASELINES}.items():
         ALGOS[name] = algo_class
         HYPERPARAMS_SAMPLER[name] = sample_objective_sac_params
         HYPERPARAMS_CONVERTER[name] = convert_dbcsac_params

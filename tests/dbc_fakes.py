@@ -6,6 +6,8 @@ import pytest
 import torch as th
 from gymnasium import spaces
 
+from sb3_dbc.objectives import LatentBatch
+
 
 class TinyImageEnv(gym.Env):
     """A frame-stacked pixel env in miniature: a bright square whose column follows a hidden state ``x`` in [-1, 1].
@@ -88,3 +90,19 @@ def single_thread():
     th.set_num_threads(1)
     yield
     th.set_num_threads(threads)
+
+
+def latent_batch(batch_size: int = 4, latent_dim: int = 3, seed: int = 0, **overrides) -> LatentBatch:
+    """A seeded LatentBatch of random latents (``z`` requires grad), actions in [-1, 1] and rewards in [0, 1]."""
+    gen = th.Generator().manual_seed(seed)
+    fields = dict(
+        z=th.randn(batch_size, latent_dim, generator=gen).requires_grad_(True),
+        next_z=th.randn(batch_size, latent_dim, generator=gen),
+        target_next_z=th.randn(batch_size, latent_dim, generator=gen),
+        actions=th.rand(batch_size, 2, generator=gen) * 2 - 1,
+        rewards=th.rand(batch_size, 1, generator=gen),
+        dones=th.zeros(batch_size, 1),
+        discount=0.99,
+    )
+    fields.update(overrides)
+    return LatentBatch(**fields)

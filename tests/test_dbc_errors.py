@@ -43,31 +43,45 @@ def test_unknown_policy_alias():
 @pytest.mark.parametrize(
     ("overrides", "message"),
     [
-        ({"batch_size": 1}, r"batch_size must be an integer >= 2 \(the bisimulation loss compares pairs\), got 1"),
+        ({"batch_size": 1}, r"batch_size must be an integer >= 2 \(the objective compares pairs\), got 1"),
         ({"batch_size": 0}, "batch_size must be an integer >= 2"),
         (
             {"transition_model": "gaussian"},
             "Unknown transition_model 'gaussian'; accepted: probabilistic, deterministic, ensemble",
         ),
-        ({"bisim_distance": "l2"}, "Unknown bisim_distance 'l2'; accepted: l1, smooth_l1_per_dim, mico, simsr"),
-        ({"bisim_distance": "cosine"}, "Unknown bisim_distance 'cosine'; accepted: l1, smooth_l1_per_dim, mico, simsr"),
-        ({"latent_max_norm": -1}, r"latent_max_norm must be None \(off\) or a number > 0, got -1"),
-        ({"latent_max_norm": 0.0}, "latent_max_norm must be None .* got 0.0"),
+        ({"bisim_distance": "l2"}, "Unknown bisim_distance 'l2'; accepted: smooth_l1_per_dim, l1, mico, simsr"),
+        ({"bisim_distance": "cosine"}, "Unknown bisim_distance 'cosine'; accepted: smooth_l1_per_dim, l1, mico, simsr"),
+        ({"latent_max_norm": -1}, r"latent_max_norm must be a number > 0 \(or None: off\), got -1"),
+        ({"latent_max_norm": 0.0}, "latent_max_norm must be a number > 0 .* got 0.0"),
         ({"intrinsic_reward_coef": -0.5}, "intrinsic_reward_coef must be a number >= 0, got -0.5"),
-        ({"bisim_distance": "mico", "mico_beta": -0.1}, "mico_beta must be a number >= 0, got -0.1"),
-        ({"bisim_distance": "simsr", "simsr_reward_scale": -1.0}, "simsr_reward_scale must be a number >= 0, got -1.0"),
-        # An option of another distance is refused rather than ignored (the defaults are always accepted).
-        ({"bisim_distance": "l1", "mico_beta": 0.3}, "mico_beta is used only with bisim_distance='mico', got .*'l1'"),
-        ({"mico_beta": 0.3}, "mico_beta is used only with bisim_distance='mico', got .*'smooth_l1_per_dim'"),
-        ({"bisim_distance": "mico", "simsr_reward_scale": 0.1}, "simsr_reward_scale is used only with .*'simsr'"),
+        (
+            {"bisim_distance": "mico", "bisim_distance_kwargs": {"beta": -0.1}},
+            r"bisim_distance_kwargs\['beta'\] must be a number >= 0, got -0.1",
+        ),
+        (
+            {"bisim_distance": "simsr", "bisim_distance_kwargs": {"reward_scale": -1.0}},
+            r"bisim_distance_kwargs\['reward_scale'\] must be a number >= 0, got -1.0",
+        ),
+        # An option of another distance is refused rather than ignored.
+        (
+            {"bisim_distance": "l1", "bisim_distance_kwargs": {"beta": 0.3}},
+            r"Unknown bisim_distance_kwargs for bisim_distance='l1' \['beta'\]; accepted: none",
+        ),
+        (
+            {"bisim_distance": "mico", "bisim_distance_kwargs": {"reward_scale": 0.1}},
+            r"Unknown bisim_distance_kwargs for bisim_distance='mico' \['reward_scale'\]; accepted: beta",
+        ),
+        # A misspelt or removed argument names itself, with the closest accepted one.
+        ({"bisim_coeff": 0.3}, r"DBCSAC got unknown arguments 'bisim_coeff' \(did you mean 'bisim_coef'\?\)"),
+        ({"mico_beta": 0.3}, "DBCSAC got unknown arguments 'mico_beta'.*accepted: .*bisim_distance_kwargs"),
         ({"bisim_distance": "simsr", "latent_max_norm": 1.0}, "latent_max_norm has no effect with bisim_distance='simsr'"),
-        ({"bisim_distance": "mico", "bisim_coef": -1.0}, "bisim_coef must be >= 0, got -1.0"),
+        ({"bisim_distance": "mico", "bisim_coef": -1.0}, "bisim_coef must be a number >= 0, got -1.0"),
         ({"update_order": "parallel"}, "Unknown update_order 'parallel'; accepted: fused, sequential"),
-        ({"bisim_coef": -0.5}, "bisim_coef must be >= 0, got -0.5"),
-        ({"dynamics_weight_decay": -1e-7}, "dynamics_weight_decay must be >= 0"),
-        ({"encoder_tau": -0.1}, r"encoder_tau must be in \[0, 1\], got -0.1"),
-        ({"tau": 1.5}, r"tau must be in \[0, 1\], got 1.5"),
-        ({"gamma": -0.9}, r"gamma must be in \[0, 1\]"),
+        ({"bisim_coef": -0.5}, "bisim_coef must be a number >= 0, got -0.5"),
+        ({"dynamics_weight_decay": -1e-7}, "dynamics_weight_decay must be a number >= 0, got -1e-07"),
+        ({"encoder_tau": -0.1}, r"encoder_tau must be a number in \[0, 1\], got -0.1"),
+        ({"tau": 1.5}, r"tau must be a number in \[0, 1\], got 1.5"),
+        ({"gamma": -0.9}, r"gamma must be a number in \[0, 1\]"),
         ({"actor_update_freq": 0}, "actor_update_freq must be an integer >= 1, got 0"),
         ({"target_update_interval": 0}, "target_update_interval must be an integer >= 1, got 0"),
         ({"transition_model": "ensemble", "ensemble_size": 0}, "ensemble_size must be an integer >= 1, got 0"),
@@ -82,7 +96,14 @@ def test_unknown_policy_alias():
         ({"ent_coef": "automatic"}, "ent_coef must be a number >= 0"),
         ({"actor_betas": (0.9, 1.5)}, r"actor_betas must be two numbers in \[0, 1\)"),
         ({"ent_coef_betas": (0.5,)}, r"ent_coef_betas must be two numbers in \[0, 1\)"),
-        ({"policy_kwargs": {"aux_objective_kwargs": {}}}, "are set by DBCSAC from its bisim_"),
+        (
+            {"policy_kwargs": {"aux_objective_kwargs": {}}},
+            r"DBCSAC trains BisimulationObjective, configured by its own arguments; remove policy_kwargs\['aux_objective_kwargs'\]",
+        ),
+        (
+            {"objective": "reconstruction"},
+            "DBCSAC trains BisimulationObjective, configured by its own arguments; remove objective",
+        ),
         ({"policy_kwargs": {"optimizer_kwargs": {"betas": (0.9, 0.9)}}}, "Set Adam betas per network"),
         ({"policy_kwargs": {"features_extractor_class": NatureCNN}}, "needs a features extractor split into a shared trunk"),
         ({"policy_kwargs": {"log_std_bounds": (2.0, -10.0)}}, r"log_std_bounds must be \(low, high\) with low < high"),
@@ -93,9 +114,17 @@ def test_bad_arguments(overrides, message):
         DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(**overrides))
 
 
-def test_bad_arguments_fail_before_any_network_is_built(monkeypatch):
-    # The checks run first: a bad value never reaches SB3's setup (which would allocate the replay buffer).
+def test_scaffold_arguments_fail_before_any_buffer_or_network_is_built(monkeypatch):
+    # The algorithm's checks run first: a bad value never reaches SB3's setup (which allocates the replay buffer).
     monkeypatch.setattr(DBCSAC, "_setup_model", lambda self: pytest.fail("_setup_model ran"))
+    with pytest.raises(ValueError, match="encoder_tau"):
+        DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(encoder_tau=2.0))
+    with pytest.raises(ValueError, match="batch_size"):
+        DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(batch_size=1))
+
+
+def test_objective_arguments_are_checked_by_the_objective(monkeypatch):
+    # The objective's own arguments are checked once, by the objective, when the policy builds it (construction).
     with pytest.raises(ValueError, match="bisim_coef"):
         DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(bisim_coef=-1.0))
     with pytest.raises(ValueError, match="intrinsic_reward_coef"):

@@ -10,7 +10,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 
 from sb3_dbc import DBCSAC
-from sb3_dbc.dbc import DBCPolicy
+from sb3_dbc.objective_sac import DBCPolicy
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -46,7 +46,12 @@ def observations(env, n: int = 5) -> np.ndarray:
         (
             TinyImageEnv,
             "CnnPolicy",
-            {"bisim_distance": "mico", "mico_beta": 0.2, "latent_max_norm": 3.0, "intrinsic_reward_coef": 0.05},
+            {
+                "bisim_distance": "mico",
+                "bisim_distance_kwargs": {"beta": 0.2},
+                "latent_max_norm": 3.0,
+                "intrinsic_reward_coef": 0.05,
+            },
         ),
     ],
 )
@@ -64,9 +69,11 @@ def test_round_trip(tmp_path, env_class, policy, overrides):
     assert loaded._n_updates == model._n_updates == 13
     for name in ("encoder_tau", "bisim_coef", "bisim_distance", "transition_model", "update_order", "actor_lr", "tau"):
         assert getattr(loaded, name) == getattr(model, name)
-    for name in ("mico_beta", "simsr_reward_scale", "latent_max_norm", "intrinsic_reward_coef"):
+    for name in ("bisim_distance_kwargs", "latent_max_norm", "intrinsic_reward_coef"):
         default = inspect.signature(DBCSAC).parameters[name].default
-        assert getattr(loaded, name) == getattr(model, name) == overrides.get(name, default), name
+        expected = overrides.get(name, default if default is not None or name != "bisim_distance_kwargs" else {})
+        assert getattr(loaded, name) == getattr(model, name) == expected, name
+    assert loaded.policy.aux_objective.distance_options == model.policy.aux_objective.distance_options
     assert type(loaded.policy.aux_objective) is type(model.policy.aux_objective)
     # Every state dict SB3 saves (policy with encoder, target encoder, actor head, critics, dynamics head and
     # reward decoder; every optimizer) and the entropy coefficient.

@@ -34,7 +34,7 @@ sb3_dbc/cartpole-swingup-v0: &dbcsac_mico
   actor_update_freq: 2
   bisim_coef: 0.5
   bisim_distance: mico
-  mico_beta: 0.1
+  bisim_distance_kwargs: {beta: 0.1}
   transition_model: probabilistic
   dynamics_weight_decay: 1.0e-7
   policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50))"

@@ -13,7 +13,7 @@
 # The distractor comes from the id: -v0 none, -ideal_gas-v0 simple distractors, -video-v0 natural video
 # (see zoo_configs/dbcsac.yml for the video files).
 # J = ( 1 - cos(z_i, z_j) - |r_i - r_j| - gamma * (1 - cos(zbar'_i, zbar'_j)) )^2 on the target encoder's latents of
-# the sampled next observations. simsr_reward_scale 1.0 follows SimSR's code (raw rewards).
+# the sampled next observations. reward_scale 1.0 follows SimSR's code (raw rewards).
 
 sb3_dbc/cartpole-swingup-v0: &dbcsac_simsr
   n_timesteps: 500000
@@ -33,7 +33,7 @@ sb3_dbc/cartpole-swingup-v0: &dbcsac_simsr
   actor_update_freq: 2
   bisim_coef: 0.5
   bisim_distance: simsr
-  simsr_reward_scale: 1.0
+  bisim_distance_kwargs: {reward_scale: 1.0}
   transition_model: probabilistic
   dynamics_weight_decay: 1.0e-7
   policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50))"

@@ -22,7 +22,7 @@ from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_
 from torch.nn import functional as F
 
 from sb3_dbc.buffers import FrameStackReplayBuffer, frame_stack_from_env
-from sb3_dbc.common.checks import check_choice, check_int, check_keys, check_number
+from sb3_dbc.common.checks import check_choice, check_int, check_keys, check_number, close_match_hint
 from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy
 from sb3_dbc.objectives import OBJECTIVES, AuxiliaryObjective, LatentBatch
 
@@ -205,7 +205,10 @@ class ObjectiveSAC(SAC):
         _init_setup_model: bool = True,
         objective: str | type[AuxiliaryObjective] | None = None,
         objective_kwargs: dict[str, Any] | None = None,
+        **unknown: Any,
     ):
+        if unknown:
+            self._refuse_unknown_arguments(unknown)
         policy_kwargs = dict(policy_kwargs or {})
         self.objective, self.objective_kwargs = self._choose_objective(objective, objective_kwargs, policy_kwargs)
         self.encoder_tau = encoder_tau
@@ -287,6 +290,18 @@ class ObjectiveSAC(SAC):
         check_keys(f"objective_kwargs of {objective.__name__}", objective_kwargs, accepted)
         return objective, objective_kwargs
 
+    def _refuse_unknown_arguments(self, unknown: dict[str, Any]) -> None:
+        accepted = {
+            name
+            for cls in type(self).__mro__
+            if "__init__" in vars(cls) and issubclass(cls, ObjectiveSAC)
+            for name, parameter in inspect.signature(cls.__init__).parameters.items()
+            if parameter.kind in (parameter.KEYWORD_ONLY, parameter.POSITIONAL_OR_KEYWORD)
+            and name not in ("self", "_init_setup_model")
+        }
+        names = ", ".join(f"{name!r}{close_match_hint(name, accepted)}" for name in sorted(unknown))
+        raise TypeError(f"{type(self).__name__} got unknown arguments {names}; accepted: {', '.join(sorted(accepted))}")
+
     def _objective_kwargs(self) -> dict[str, Any]:
         """The objective's keyword arguments (a subclass builds them from its own arguments)."""
         return dict(self.objective_kwargs)
@@ -312,7 +327,9 @@ class ObjectiveSAC(SAC):
         if action_space is not None and not isinstance(action_space, spaces.Box):
             raise ValueError(f"{name} needs a continuous (Box) action space, got {action_space}")
         min_batch_size = 1 if self.objective is None else self.objective.min_batch_size
-        check_int("batch_size", batch_size, min_batch_size, why=" (the objective compares pairs)" if min_batch_size > 1 else "")
+        check_int(
+            "batch_size", batch_size, min_batch_size, why=" (the objective compares pairs)" if min_batch_size > 1 else ""
+        )
         check_int("actor_update_freq", self.actor_update_freq, 1)
         check_int("target_update_interval", target_update_interval, 1)
         for arg, value in (("tau", tau), ("encoder_tau", self.encoder_tau), ("gamma", gamma)):

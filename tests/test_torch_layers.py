@@ -1,4 +1,4 @@
-"""The DBC networks: pixel and state encoders, latent dynamics, reward decoder, initialisation."""
+"""sb3_dbc.common.torch_layers: the pixel and state encoders and their initialisation."""
 
 import numpy as np
 import pytest
@@ -9,14 +9,7 @@ from stable_baselines3 import SAC
 from torch import nn
 
 from sb3_dbc import DBCEncoder
-from sb3_dbc.common.torch_layers import (
-    DBCMlpEncoder,
-    EnsembleTransitionModel,
-    RewardDecoder,
-    TransitionModel,
-    make_transition_model,
-    orthogonal_init,
-)
+from sb3_dbc.common.torch_layers import DBCMlpEncoder, orthogonal_init
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -83,29 +76,6 @@ def test_state_encoder():
     assert flat.trunk_dim == 5 and not list(flat.trunk.parameters())
 
 
-def test_transition_models_and_reward_decoder():
-    z, a = th.randn(6, 10), th.rand(6, 3) * 2 - 1
-    mu, sigma = TransitionModel(10, 3)(z, a)
-    assert mu.shape == sigma.shape == (6, 10)
-    assert (sigma >= 1e-4).all() and (sigma <= 10.0).all()
-    deterministic = make_transition_model("deterministic", 10, 3)
-    mu, sigma = deterministic(z, a)
-    assert th.equal(sigma, th.ones_like(mu)) and th.equal(deterministic.sample(mu, sigma), mu)
-    ensemble = make_transition_model("ensemble", 10, 3, ensemble_size=4)
-    assert isinstance(ensemble, EnsembleTransitionModel) and isinstance(ensemble.members, nn.ModuleList)
-    assert len(ensemble.state_dict()) == 4 * len(TransitionModel(10, 3).state_dict())  # every member is saved
-    mu, sigma = ensemble(z, a)
-    assert mu.shape == sigma.shape == (4, 6, 10)
-    assert ensemble.sample(mu, sigma).shape == (6, 10)
-    assert RewardDecoder(10)(z).shape == (6, 1)
-    with pytest.raises(
-        ValueError, match="Unknown transition_model 'linear'; accepted: probabilistic, deterministic, ensemble"
-    ):
-        make_transition_model("linear", 10, 3)
-    with pytest.raises(ValueError, match="ensemble_size must be an integer >= 1"):
-        make_transition_model("ensemble", 10, 3, ensemble_size=0)
-
-
 def test_orthogonal_init_is_delta_orthogonal_for_convs():
     conv, linear = nn.Conv2d(32, 32, 3), nn.Linear(20, 10)
     orthogonal_init(conv)
@@ -117,6 +87,12 @@ def test_orthogonal_init_is_delta_orthogonal_for_convs():
     assert th.allclose(centre @ centre.T, gain**2 * th.eye(32), atol=1e-4)
     assert th.allclose(linear.weight @ linear.weight.T, th.eye(10), atol=1e-5)
     assert th.equal(conv.bias, th.zeros(32)) and th.equal(linear.bias, th.zeros(10))
+    # Transposed convolutions (the reconstruction decoder) get the same kernel: orthogonal (in, out) at the centre.
+    deconv = nn.ConvTranspose2d(16, 8, 3)
+    orthogonal_init(deconv)
+    centre = deconv.weight.detach()[:, :, 1, 1]  # (in, out)
+    assert th.count_nonzero(deconv.weight) == th.count_nonzero(centre)
+    assert th.allclose(centre.T @ centre, gain**2 * th.eye(8), atol=1e-4) and th.equal(deconv.bias, th.zeros(8))
 
 
 def test_plain_sac_can_use_the_dbc_encoder():

@@ -1,0 +1,219 @@
+"""sb3_dbc.objectives.distances: the distance functions against hand-computed values, the table of distances, and
+BisimulationObjective with each entry (a new distance is one entry there and its hand-value test here)."""
+
+import math
+
+import numpy as np
+import pytest
+import torch as th
+from dbc_fakes import latent_batch
+from gymnasium import spaces
+from torch import nn
+
+from sb3_dbc.losses import bisimulation_loss
+from sb3_dbc.objectives import BisimulationObjective, LatentBatch
+from sb3_dbc.objectives.distances import (
+    BISIM_DISTANCES,
+    BisimDistance,
+    angular_distance,
+    cosine_distance,
+    cosine_similarity,
+    max_norm_project,
+    mico_distance,
+    mico_loss,
+    prediction_error,
+    simsr_loss,
+)
+
+ACTIONS = spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+
+def t(values) -> th.Tensor:
+    return th.tensor(values, dtype=th.float32)
+
+
+def test_cosine_and_angular_distance_hand_values():
+    x, y = t([[1.0, 0.0], [1.0, 0.0], [2.0, 0.0]]), t([[1.0, 1.0], [-3.0, 0.0], [5.0, 0.0]])
+    assert th.allclose(cosine_similarity(x, y), t([1 / math.sqrt(2), -1.0, 1.0]))
+    assert th.allclose(cosine_distance(x, y), t([1 - 1 / math.sqrt(2), 2.0, 0.0]))
+    assert th.allclose(angular_distance(x, y), t([math.pi / 4, math.pi, 0.0]), atol=1e-3)
+
+
+def test_angular_distance_gradient_is_finite_for_parallel_latents():
+    x = t([[1.0, 2.0]]).requires_grad_(True)
+    angle = angular_distance(x, x.detach() * 3)
+    angle.sum().backward()
+    assert angle.item() == pytest.approx(0.0, abs=1e-3) and th.isfinite(x.grad).all()
+    args = [th.randn(4, 3, dtype=th.float64, requires_grad=True) for _ in range(2)]
+    assert th.autograd.gradcheck(angular_distance, args)
+
+
+def test_mico_distance_and_loss_hand_values():
+    x, y = t([[3.0, 4.0]]), t([[0.0, 5.0]])
+    angle = math.acos(0.8)  # cos = 20 / 25
+    assert mico_distance(x, y, beta=0.1).item() == pytest.approx(25 + 0.1 * angle)
+    assert mico_distance(x, x).item() == pytest.approx(25.0, abs=1e-4)  # a diffuse metric: U(x, x) = ||x||^2
+    # One pair: U(z) = 25 + 0.1 angle; target |1 - 0| + 0.5 * U(next) with next = ([1, 0], [0, 1]): 0.5 * (1 + 0.1 pi / 2)
+    next_i, next_j = t([[1.0, 0.0]]), t([[0.0, 1.0]])
+    expected = (25 + 0.1 * angle - 1.0 - 0.5 * (1 + 0.1 * math.pi / 2)) ** 2
+    assert mico_loss(x, y, t([1.0]), t([0.0]), next_i, next_j, 0.5, beta=0.1).item() == pytest.approx(expected, rel=1e-5)
+
+
+def test_simsr_loss_hand_value():
+    z_i, z_j = t([[1.0, 0.0], [1.0, 1.0]]), t([[0.0, 2.0], [2.0, 2.0]])  # distances 1 and 0
+    next_i, next_j = t([[1.0, 0.0], [1.0, 0.0]]), t([[-1.0, 0.0], [1.0, 0.0]])  # distances 2 and 0
+    r_i, r_j = t([[0.5], [1.0]]), t([[0.0], [0.0]])
+    # pair 0: 1 - (0.5 * 0.5 + 0.9 * 2) = -1.05; pair 1: 0 - (0.5 * 1) = -0.5
+    expected = (1.05**2 + 0.5**2) / 2
+    assert simsr_loss(z_i, z_j, r_i, r_j, next_i, next_j, 0.9, reward_scale=0.5).item() == pytest.approx(expected, rel=1e-5)
+    # Per-pair discounts (n-step returns) broadcast like a float; pair 1's next distance is 0, so its discount is moot.
+    per_pair = simsr_loss(z_i, z_j, r_i, r_j, next_i, next_j, t([[0.9], [0.1]]), reward_scale=0.5)
+    assert per_pair.item() == pytest.approx(expected, rel=1e-5)
+    with pytest.raises(ValueError, match=r"rewards must have shape \(B,\) or \(B, 1\) with B=2"):
+        simsr_loss(z_i, z_j, t([1.0, 2.0, 3.0]), t([1.0, 2.0, 3.0]), next_i, next_j, 0.9)
+    with pytest.raises(ValueError, match="expected two tensors of shape"):
+        mico_loss(z_i, z_j, r_i, r_j, next_i, next_j[:1], 0.9)
+
+
+def test_max_norm_projection_and_prediction_error():
+    z = t([[3.0, 4.0], [0.3, 0.4], [1.0, -3.0]])
+    assert th.allclose(max_norm_project(z, 2.5), t([[1.5, 2.0], [0.3, 0.4], [2.5 / math.sqrt(10), -7.5 / math.sqrt(10)]]))
+    assert th.allclose(max_norm_project(z, 2.0, ord=1), t([[6 / 7, 8 / 7], [0.3, 0.4], [0.5, -1.5]]))
+    with pytest.raises(ValueError, match="max_norm must be > 0"):
+        max_norm_project(z, 0.0)
+    with pytest.raises(ValueError, match="ord must be 1 or 2"):
+        max_norm_project(z, 1.0, ord=3)
+    next_z = t([[0.0, 0.0], [1.0, 1.0]])
+    assert th.allclose(prediction_error(t([[1.0, 2.0], [1.0, 1.0]]), next_z), t([2.5, 0.0]))
+    ensemble = th.stack([t([[1.0, 2.0], [1.0, 1.0]]), t([[0.0, 0.0], [3.0, 1.0]])])
+    assert th.allclose(prediction_error(ensemble, next_z), t([1.25, 1.0]))
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# The table and BisimulationObjective with each entry
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def test_the_table():
+    assert list(BISIM_DISTANCES) == ["smooth_l1_per_dim", "l1", "mico", "simsr"]
+    assert {name: d.next_latents for name, d in BISIM_DISTANCES.items()} == {
+        "smooth_l1_per_dim": "predicted",
+        "l1": "predicted",
+        "mico": "sampled",
+        "simsr": "sampled",
+    }
+    assert dict(BISIM_DISTANCES["mico"].options) == {"beta": 0.1}
+    assert dict(BISIM_DISTANCES["simsr"].options) == {"reward_scale": 1.0}
+    with pytest.raises(TypeError):
+        BISIM_DISTANCES["l1"] = BISIM_DISTANCES["mico"]  # read-only: extend it in the module, with a test
+    with pytest.raises(ValueError, match="Unknown next_latents 'dreamed'"):
+        BisimDistance(mico_loss, "dreamed", 2)
+
+
+def seeded(objective: nn.Module, data: LatentBatch, seed: int = 5):
+    """The objective's output and the permutation it drew (replaying its RNG draws: reward-decoder sample, perm)."""
+    th.manual_seed(seed)
+    out = objective(data)
+    th.manual_seed(seed)
+    objective.transition_model.sample(*objective.transition_model(data.z, data.actions))  # the reward-decoder draw
+    return out, th.randperm(data.z.shape[0])
+
+
+@pytest.mark.parametrize("distance", ["smooth_l1_per_dim", "l1"])
+@pytest.mark.parametrize("transition_model", ["probabilistic", "ensemble"])
+def test_dbc_distances_put_the_predicted_w2_in_the_target(distance, transition_model):
+    objective = BisimulationObjective(3, ACTIONS, bisim_distance=distance, transition_model=transition_model, ensemble_size=2)
+    data = latent_batch(8, 3)
+    out, perm = seeded(objective, data)
+    with th.no_grad():
+        mu, sigma = objective.transition_model(data.z, data.actions)
+        if mu.ndim == 2:
+            mu, sigma = mu.unsqueeze(0), sigma.unsqueeze(0)
+        z, r = data.z, data.rewards
+        members = [
+            bisimulation_loss(z, z[perm], r, r[perm], m, s, m[perm], s[perm], 0.99, distance)
+            for m, s in zip(mu, sigma, strict=True)
+        ]
+    assert out["bisim_loss"].item() == pytest.approx(th.stack(members).mean().item(), rel=1e-5)
+    assert set(out) == {"loss", "bisim_loss", "transition_loss", "reward_loss"}
+
+
+@pytest.mark.parametrize(("distance", "options"), [("mico", {}), ("mico", {"beta": 0.3}), ("simsr", {"reward_scale": 0.5})])
+def test_sampled_next_state_distances(distance, options):
+    objective = BisimulationObjective(3, ACTIONS, bisim_distance=distance, bisim_distance_kwargs=options, discount=0.9)
+    data = latent_batch(8, 3)
+    out, perm = seeded(objective, data)
+    z, r, nxt = data.z, data.rewards, data.target_next_z
+    loss = mico_loss if distance == "mico" else simsr_loss
+    expected = loss(z, z[perm], r, r[perm], nxt, nxt[perm], 0.9, **{**BISIM_DISTANCES[distance].options, **options})
+    assert out["bisim_loss"].item() == pytest.approx(expected.item(), rel=1e-5)
+    total = 0.5 * expected + out["transition_loss"] + out["reward_loss"]
+    assert out["loss"].item() == pytest.approx(total.item(), rel=1e-5)
+
+
+@pytest.mark.parametrize("distance", list(BISIM_DISTANCES))
+def test_every_distance_trains_the_encoder_and_not_the_target(distance):
+    objective = BisimulationObjective(3, ACTIONS, bisim_distance=distance)
+    data = latent_batch(8, 3)
+    data.target_next_z.requires_grad_(True)
+    objective(data)["loss"].backward()
+    assert data.z.grad is not None and th.isfinite(data.z.grad).all() and data.z.grad.abs().sum() > 0
+    assert data.target_next_z.grad is None  # the target carries no gradient
+
+
+def test_max_norm_and_intrinsic_reward_enter_the_bisimulation_target():
+    objective = BisimulationObjective(
+        3, ACTIONS, bisim_distance="l1", transition_model="deterministic", latent_max_norm=0.5, intrinsic_reward_coef=2.0
+    )
+    data = latent_batch(8, 3)
+    out, perm = seeded(objective, data)
+    with th.no_grad():
+        mu, sigma = objective.transition_model(data.z, data.actions)
+        intrinsic = (mu - data.next_z).pow(2).mean(dim=1, keepdim=True)
+        r = data.rewards + 2.0 * intrinsic
+        z, mu = max_norm_project(data.z, 0.5, ord=1), max_norm_project(mu, 0.5, ord=1)
+        expected = bisimulation_loss(z, z[perm], r, r[perm], mu, sigma, mu[perm], sigma[perm], 0.99, "l1")
+    assert out["bisim_loss"].item() == pytest.approx(expected.item(), rel=1e-5)
+    assert out["intrinsic_reward"].item() == pytest.approx(intrinsic.mean().item(), rel=1e-5)
+
+
+def test_max_norm_uses_the_distances_norm():
+    objective = BisimulationObjective(3, ACTIONS, bisim_distance="mico", latent_max_norm=0.5)
+    data = latent_batch(8, 3)
+    out, perm = seeded(objective, data)
+    z, nxt = max_norm_project(data.z, 0.5, ord=2), max_norm_project(data.target_next_z, 0.5, ord=2)
+    r = data.rewards
+    expected = mico_loss(z, z[perm], r, r[perm], nxt, nxt[perm], 0.99, beta=0.1)
+    assert out["bisim_loss"].item() == pytest.approx(expected.item(), rel=1e-5)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (
+            {"bisim_distance": "l2"},
+            "Unknown bisim_distance 'l2'; accepted: smooth_l1_per_dim, l1, mico, simsr",
+        ),
+        (
+            {"bisim_distance": "smoth_l1_per_dim"},
+            "Unknown bisim_distance 'smoth_l1_per_dim' \\(did you mean 'smooth_l1_per_dim'\\?\\)",
+        ),
+        ({"bisim_distance": "simsr", "latent_max_norm": 1.0}, "latent_max_norm has no effect with bisim_distance='simsr'"),
+        ({"latent_max_norm": 0.0}, "latent_max_norm must be a number > 0 \\(or None: off\\), got 0.0"),
+        ({"intrinsic_reward_coef": -1.0}, "intrinsic_reward_coef must be a number >= 0"),
+        ({"bisim_coef": -0.5}, "bisim_coef must be a number >= 0, got -0.5"),
+        (
+            {"bisim_distance_kwargs": {"beta": 0.5}},
+            "Unknown bisim_distance_kwargs for bisim_distance='smooth_l1_per_dim' \\['beta'\\]",
+        ),
+        ({"bisim_distance": "mico", "bisim_distance_kwargs": {"reward_scale": 0.1}}, "accepted: beta"),
+        (
+            {"bisim_distance": "mico", "bisim_distance_kwargs": {"beta": -1}},
+            "bisim_distance_kwargs\\['beta'\\] must be a number >= 0",
+        ),
+        ({"transition_model": "linear"}, "Unknown transition_model 'linear'"),
+    ],
+)
+def test_bisimulation_objective_errors(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        BisimulationObjective(3, ACTIONS, **kwargs)
