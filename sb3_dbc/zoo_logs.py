@@ -1,4 +1,4 @@
-"""Learning curves and final-return tables from rl_zoo3 log folders (pure functions; matplotlib's Agg canvas).
+"""Runs and learning curves read from rl_zoo3 log folders, and their mean and standard error over seeds.
 
 rl_zoo3's layout, which ``sb3-dbc train`` keeps::
 
@@ -8,14 +8,14 @@ rl_zoo3's layout, which ``sb3-dbc train`` keeps::
         <env name>/config.yml, args.yml             hyperparameters (env_kwargs) and command-line arguments
 
 SB3 counts *agent* steps (``model.num_timesteps``); with an action repeat of k each agent step is k environment
-steps. Curves are plotted against environment steps, the unit of the DBC paper and most pixel-control papers.
+steps. Aggregated curves are in environment steps, the unit of the DBC paper and most pixel-control papers.
+Drawing them is :mod:`sb3_dbc.plotting`'s job; this module only reads files and computes.
 """
 
 from __future__ import annotations
 
 import csv
 import inspect
-import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -24,6 +24,9 @@ from typing import Any
 
 import numpy as np
 import yaml
+
+from sb3_dbc.common.checks import check_choice
+from sb3_dbc.common.stats import mean_and_sem_along
 
 CURVE_SOURCES = ("eval", "train")
 
@@ -65,7 +68,7 @@ class AggregateCurve:
 
     :param env_steps: x values in environment steps.
     :param mean: mean over runs.
-    :param sem: standard error of the mean (sample std / sqrt(n); zero for a single run).
+    :param sem: standard error of the mean (sample std / sqrt(n); ``nan`` for a single run).
     :param n_runs: number of runs averaged.
     """
 
@@ -238,8 +241,7 @@ def load_curve(run: Run, source: str = "eval") -> Curve:
     :param source: ``"eval"`` (``evaluations.npz``) or ``"train"`` (monitor files).
     :return: the run's curve.
     """
-    if source not in CURVE_SOURCES:
-        raise ValueError(f"Unknown curve source {source!r}; accepted: {list(CURVE_SOURCES)}")
+    check_choice("curve source", source, CURVE_SOURCES)
     return load_eval_curve(run.path) if source == "eval" else load_train_curve(run.path)
 
 
@@ -253,7 +255,7 @@ def aggregate_curves(curves: Sequence[Curve], action_repeats: Sequence[int]) -> 
 
     :param curves: one curve per run.
     :param action_repeats: each run's action repeat, same order.
-    :return: mean and standard error over runs.
+    :return: mean and standard error over runs (:func:`sb3_dbc.common.stats.mean_and_sem_along`).
     """
     if len(curves) == 0:
         raise ValueError("aggregate_curves needs at least one curve")
@@ -266,73 +268,64 @@ def aggregate_curves(curves: Sequence[Curve], action_repeats: Sequence[int]) -> 
         raise ValueError(f"The runs share no step range (latest start {start:g} > earliest end {stop:g} env steps)")
     grid = np.unique(np.concatenate([x[(x >= start) & (x <= stop)] for x in xs]))
     values = np.stack([np.interp(grid, x, curve.returns) for x, curve in zip(xs, curves, strict=True)])
-    n_runs = len(curves)
-    sem = values.std(axis=0, ddof=1) / math.sqrt(n_runs) if n_runs > 1 else np.zeros_like(grid)
-    return AggregateCurve(grid, values.mean(axis=0), sem, n_runs)
+    mean, sem = mean_and_sem_along(values, axis=0)
+    return AggregateCurve(grid, mean, sem, len(curves))
 
 
-def _repeat_label(runs_by_algo: dict[str, list[Run]]) -> str:
-    repeats = {algo: sorted({run.action_repeat for run in runs}) for algo, runs in runs_by_algo.items() if runs}
-    distinct = sorted({repeat for values in repeats.values() for repeat in values})
-    if len(distinct) == 1:
-        return f"action repeat {distinct[0]}"
-    return "action repeat " + ", ".join(f"{algo}: {'/'.join(map(str, values))}" for algo, values in repeats.items())
-
-
-def plot_learning_curves(
-    curves: dict[str, dict[str, AggregateCurve]],
-    runs: dict[str, dict[str, list[Run]]],
-    output: str | Path,
-    source: str = "eval",
-    title: str | None = None,
-) -> Path:
+@dataclass(frozen=True)
+class RunCollection:
     """
-    Draw one panel per env, one line per algorithm (mean, shaded +-1 standard error) and save a PNG.
+    The runs of several algorithms on several envs, their curves and their aggregates (from :func:`collect_runs`).
 
+    :param runs: ``{env_id: {algo: runs}}``.
+    :param run_curves: ``{env_id: {algo: [(run, curve), ...]}}``.
     :param curves: ``{env_id: {algo: aggregate}}``.
-    :param runs: ``{env_id: {algo: runs}}`` (for the action repeat in each title).
-    :param output: PNG path (parent folders are created).
-    :param source: ``"eval"`` or ``"train"``, for the y label.
-    :param title: optional figure title.
-    :return: the PNG path.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
 
-    if not curves:
-        raise ValueError("Nothing to plot: no curve given")
-    n_panels = len(curves)
-    n_cols = min(n_panels, 3)
-    n_rows = math.ceil(n_panels / n_cols)
-    figure = Figure(figsize=(5.0 * n_cols, 3.8 * n_rows), layout="constrained")
-    FigureCanvasAgg(figure)
-    axes = figure.subplots(n_rows, n_cols, squeeze=False).ravel()
-    y_label = "evaluation return (mean over episodes)" if source == "eval" else "training episode return"
-    for ax, (env_id, by_algo) in zip(axes, curves.items(), strict=False):
-        for algo, aggregate in by_algo.items():
-            seeds = "run" if aggregate.n_runs == 1 else "runs"
-            (line,) = ax.plot(aggregate.env_steps, aggregate.mean, label=f"{algo} ({aggregate.n_runs} {seeds})")
-            ax.fill_between(
-                aggregate.env_steps,
-                aggregate.mean - aggregate.sem,
-                aggregate.mean + aggregate.sem,
-                color=line.get_color(),
-                alpha=0.25,
-                linewidth=0,
+    runs: dict[str, dict[str, list[Run]]]
+    run_curves: dict[str, dict[str, list[tuple[Run, Curve]]]]
+    curves: dict[str, dict[str, AggregateCurve]]
+
+
+def collect_runs(
+    log_folder: str | Path,
+    algos: Sequence[str],
+    env_ids: Sequence[str],
+    source: str = "eval",
+    action_repeat: int | None = None,
+) -> RunCollection:
+    """
+    Find the runs of each (env, algo), read their curves and aggregate them over runs.
+
+    :param log_folder: rl_zoo3 log folder.
+    :param algos: algorithms to include (a missing one on some env is skipped for that env only).
+    :param env_ids: env ids.
+    :param source: ``"eval"`` or ``"train"``.
+    :param action_repeat: override for every run (default: from each run's config).
+    :return: runs, curves and aggregates; envs and algorithms keep the given order.
+    :raises FileNotFoundError: no run at all (the message names the folder that was expected).
+    """
+    check_choice("curve source", source, CURVE_SOURCES)
+    runs: dict[str, dict[str, list[Run]]] = {}
+    run_curves: dict[str, dict[str, list[tuple[Run, Curve]]]] = {}
+    curves: dict[str, dict[str, AggregateCurve]] = {}
+    for env_id in env_ids:
+        for algo in algos:
+            found = find_runs(log_folder, algo, env_id, action_repeat)
+            if not found:
+                continue
+            pairs = [(run, load_curve(run, source)) for run in found]
+            runs.setdefault(env_id, {})[algo] = found
+            run_curves.setdefault(env_id, {})[algo] = pairs
+            curves.setdefault(env_id, {})[algo] = aggregate_curves(
+                [curve for _, curve in pairs], [run.action_repeat for run, _ in pairs]
             )
-        ax.set_title(f"{env_id}\n{_repeat_label(runs.get(env_id, {}))}", fontsize=10)
-        ax.set_xlabel("environment steps (agent steps x action repeat)")
-        ax.set_ylabel(y_label)
-        ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    for ax in axes[n_panels:]:
-        ax.set_visible(False)
-    figure.suptitle(title or "mean ± 1 standard error over runs (seeds)", fontsize=11)
-    output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output, dpi=110)
-    return output
+    if not curves:
+        raise FileNotFoundError(
+            f"No run of {list(algos)} on {list(env_ids)} under {log_folder} "
+            f"(expected folders like {Path(log_folder) / algos[0] / (env_folder_name(env_ids[0]) + '_1')})"
+        )
+    return RunCollection(runs, run_curves, curves)
 
 
 FINAL_RETURN_COLUMNS = (
@@ -355,7 +348,8 @@ def final_return_rows(
 ) -> list[dict[str, Any]]:
     """
     Table of final returns: one ``"run"`` row per run (its last point) and one ``"mean"`` row per (env, algo)
-    (the last point of the aggregate curve: the largest step every run reached).
+    (the last point of the aggregate curve: the largest step every run reached; its ``sem`` is ``nan`` for a single
+    run).
 
     :param run_curves: ``{env_id: {algo: [(run, curve), ...]}}``.
     :param curves: ``{env_id: {algo: aggregate}}``.
@@ -398,119 +392,3 @@ def final_return_rows(
                 }
             )
     return rows
-
-
-def write_final_returns_csv(rows: list[dict[str, Any]], output: str | Path) -> Path:
-    """
-    :param rows: from :func:`final_return_rows`.
-    :param output: CSV path (parent folders are created).
-    :return: the CSV path.
-    """
-    output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    with open(output, "w", newline="") as file:
-        writer = csv.DictWriter(file, fieldnames=list(FINAL_RETURN_COLUMNS))
-        writer.writeheader()
-        writer.writerows(rows)
-    return output
-
-
-def summarize_runs(
-    log_folder: str | Path,
-    algos: Sequence[str],
-    env_ids: Sequence[str],
-    output: str | Path,
-    csv_output: str | Path | None = None,
-    source: str = "eval",
-    action_repeat: int | None = None,
-    title: str | None = None,
-) -> tuple[Path, Path, list[dict[str, Any]]]:
-    """
-    Find runs, plot mean +- standard error learning curves and write the final-return table.
-
-    :param log_folder: rl_zoo3 log folder.
-    :param algos: algorithms to include (a missing one on some env is skipped for that env only).
-    :param env_ids: env ids, one panel each.
-    :param output: learning-curve PNG.
-    :param csv_output: final-return CSV (default: ``output`` with a ``.csv`` suffix).
-    :param source: ``"eval"`` or ``"train"``.
-    :param action_repeat: override for every run (default: from each run's config).
-    :param title: optional figure title.
-    :return: PNG path, CSV path and the table rows.
-    """
-    if source not in CURVE_SOURCES:
-        raise ValueError(f"Unknown curve source {source!r}; accepted: {list(CURVE_SOURCES)}")
-    runs: dict[str, dict[str, list[Run]]] = {}
-    run_curves: dict[str, dict[str, list[tuple[Run, Curve]]]] = {}
-    curves: dict[str, dict[str, AggregateCurve]] = {}
-    for env_id in env_ids:
-        for algo in algos:
-            found = find_runs(log_folder, algo, env_id, action_repeat)
-            if not found:
-                continue
-            pairs = [(run, load_curve(run, source)) for run in found]
-            runs.setdefault(env_id, {})[algo] = found
-            run_curves.setdefault(env_id, {})[algo] = pairs
-            curves.setdefault(env_id, {})[algo] = aggregate_curves(
-                [curve for _, curve in pairs], [run.action_repeat for run, _ in pairs]
-            )
-    if not curves:
-        raise FileNotFoundError(
-            f"No run of {list(algos)} on {list(env_ids)} under {log_folder} "
-            f"(expected folders like {Path(log_folder) / algos[0] / (env_folder_name(env_ids[0]) + '_1')})"
-        )
-    png = plot_learning_curves(curves, runs, output, source=source, title=title)
-    rows = final_return_rows(run_curves, curves)
-    csv_path = write_final_returns_csv(rows, csv_output if csv_output is not None else Path(output).with_suffix(".csv"))
-    return png, csv_path, rows
-
-
-def save_observation_rows(
-    rows: Sequence[tuple[str, Sequence[np.ndarray]]],
-    output: str | Path,
-    frame_labels: Sequence[str] | None = None,
-    title: str | None = None,
-    frame_channels: int = 3,
-) -> Path:
-    """
-    Save rows of observations (the newest frame of each stack) as one labelled PNG.
-
-    :param rows: ``(row label, observations)`` pairs; each observation is a channel-first stack
-        ``(k * frame_channels, H, W)`` uint8, as :func:`sb3_dbc.make_dmc_env` returns.
-    :param output: PNG path (parent folders are created).
-    :param frame_labels: optional caption per column (e.g. the step of each observation).
-    :param title: optional figure title.
-    :param frame_channels: channels per frame (3 for RGB, 1 for grey).
-    :return: the PNG path.
-    """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from sb3_dbc.envs.visualize import frame_strip
-
-    if not rows or any(len(observations) == 0 for _, observations in rows):
-        raise ValueError("save_observation_rows needs at least one row with at least one observation")
-    n_cols = max(len(observations) for _, observations in rows)
-    figure = Figure(figsize=(1.5 * n_cols, 1.7 * len(rows) + 0.5), layout="constrained")
-    FigureCanvasAgg(figure)
-    axes = figure.subplots(len(rows), n_cols, squeeze=False)
-    for row_index, (label, observations) in enumerate(rows):
-        for col in range(n_cols):
-            ax = axes[row_index, col]
-            ax.set_xticks([])
-            ax.set_yticks([])
-            if col >= len(observations):
-                ax.set_visible(False)
-                continue
-            # One observation -> its newest frame as (H, W, 3) RGB.
-            ax.imshow(frame_strip([observations[col]], frame_channels=frame_channels), interpolation="nearest")
-            if col == 0:
-                ax.set_ylabel(label, fontsize=8)
-            if frame_labels is not None and row_index == 0 and col < len(frame_labels):
-                ax.set_title(frame_labels[col], fontsize=8)
-    if title:
-        figure.suptitle(title, fontsize=9)
-    output = Path(output)
-    output.parent.mkdir(parents=True, exist_ok=True)
-    figure.savefig(output, dpi=110)
-    return output
