@@ -1,8 +1,8 @@
 """Milliseconds per gradient step of the comparison methods (sb3_dbc.baselines) against DBCSAC, in one run.
 
 Every contender is DBCSAC's agent with another auxiliary objective (same encoder, MLPs, batch, ``update_order``);
-all sample from an SB3 ``ReplayBuffer`` filled directly with random transitions (helpers from
-``benchmarks/update_speed.py``), so only the auxiliary objective differs. Rounds interleave the contenders so that
+all sample from an SB3 ``ReplayBuffer`` filled directly with random transitions (:mod:`sb3_dbc.experiments.timing`),
+so only the auxiliary objective differs. Rounds interleave the contenders so that
 load changes on a shared machine hit them alike; quote the ratio of medians to DBCSAC.
 
 Run: ``python benchmarks/baselines_speed.py`` (``--quick`` for a smaller smoke run).
@@ -11,9 +11,9 @@ Run: ``python benchmarks/baselines_speed.py`` (``--quick`` for a smaller smoke r
 import numpy as np
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import configure
-from update_speed import ShapesOnlyEnv, fill_buffer, parse_timing_arguments, print_timings, time_train_steps
 
 from sb3_dbc import DBCSAC, CastroBisimSAC, ContrastiveSAC, DeepMDPSAC, EncoderSAC, ReconstructionSAC
+from sb3_dbc.experiments.timing import ShapesOnlyEnv, fill_buffer, parse_timing_arguments, print_timings, time_train_steps
 
 
 def main() -> None:

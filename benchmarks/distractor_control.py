@@ -2,8 +2,8 @@
 
 Three settings of the same task: no distractor, simple distractors (ideal-gas discs, grey, in place of the sky) and
 natural video (the offline default: pans over photographs, grey, in place of the sky). Every method trains for the
-same agent-step budget on the same seeds with the CPU-scale hyperparameters of ``pixel_sweep.py`` (small images,
-action repeat 8), is evaluated every ``--eval-freq`` agent steps on an env of the same setting (learning curves)
+same agent-step budget on the same seeds with the CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.sweep`
+(small images, action repeat 8), is evaluated every ``--eval-freq`` agent steps on an env of the same setting (learning curves)
 and, at the end, on ``--final-episodes`` episodes of a fresh env with the deterministic policy (final return).
 
 The paper's claim (the DMC results figure ``fig:main_dmc_results`` and the appendix figures per setting):
@@ -14,7 +14,7 @@ and each method's return under a distractor as a fraction of its own distraction
 
 Run: ``python benchmarks/distractor_control.py`` (3 settings x 3 methods x 3 seeds x 4000 agent steps at 32x32:
 62 min measured on a 2-core machine with 2 workers, see docs/results.md); ``--quick`` for a smoke run. Results land in
-``benchmarks/output/distractor_control/`` (one folder per run with SB3's ``evaluations.npz``,
+``benchmarks/output/distractor_control/`` next to this script (one folder per run with SB3's ``evaluations.npz``,
 ``learning_curves.png``, ``summary.md``, ``summary.json``); a rerun reuses finished runs.
 """
 
@@ -26,9 +26,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pixel_sweep import METHOD_LABELS, RunSpec, add_common_arguments, mean_and_sem, run_sweep
+from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
+from sb3_dbc.experiments.sweep import METHOD_LABELS, RunSpec, add_common_arguments, run_sweep
+from sb3_dbc.plotting import plot_learning_curves
+from sb3_dbc.zoo_logs import Run, aggregate_curves, load_eval_curve
 
-from sb3_dbc.plotting import Run, aggregate_curves, load_eval_curve, plot_learning_curves
+#: Default output folder, found from this file so that the script runs from any working directory.
+OUTPUT = Path(__file__).resolve().parent / "output" / "distractor_control"
 
 SETTINGS = ("none", "ideal_gas", "video")
 SETTING_LABELS = {"none": "no distractor", "ideal_gas": "ideal gas", "video": "natural video"}
@@ -120,7 +124,7 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace, wall_minu
         "|---" * (len(args.methods) + 1) + "|",
     ]
     for distractor in args.settings:
-        cells = [f"{mean:.1f} ± {sem:.1f}" for mean, sem in table[distractor].values()]
+        cells = [format_mean_sem(mean, sem) for mean, sem in table[distractor].values()]
         lines.append(f"| {SETTING_LABELS[distractor]} | " + " | ".join(cells) + " |")
     if "sac" in args.methods:
         lines += ["", "Ratio of mean final return to SAC (same encoder):"]
@@ -149,7 +153,7 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace, wall_minu
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_common_arguments(parser, steps=4000, output="benchmarks/output/distractor_control")
+    add_common_arguments(parser, steps=4000, output=OUTPUT)
     parser.add_argument("--domain", default="cartpole")
     parser.add_argument("--task", default="swingup")
     parser.add_argument("--action-repeat", type=int, default=8)

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import statistics
 import time
 from typing import Any
@@ -50,17 +49,18 @@ import torch as th
 from stable_baselines3 import SAC
 
 from sb3_dbc import DBCSAC, DBCEncoder, FrameStackReplayBuffer, make_highway_env
+from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
 
 ALGOS = ("dbc", "sac", "zero", "random")
 NAMES = {"dbc": "DBCSAC", "sac": "SAC (DBC encoder)", "zero": "zero action", "random": "random"}
 #: (key, column title, format) of the printed table; keys of :func:`evaluate`'s result.
 COLUMNS = (
-    ("success", "success 100m %", "{:.0f}"),
-    ("distance", "distance m", "{:.1f}"),
-    ("crashes", "crashes %", "{:.0f}"),
-    ("crash_intensity", "crash intensity", "{:.0f}"),
-    ("steer", "avg steer %", "{:.1f}"),
-    ("brake", "avg brake %", "{:.1f}"),
+    ("success", "success 100m %", ".0f"),
+    ("distance", "distance m", ".1f"),
+    ("crashes", "crashes %", ".0f"),
+    ("crash_intensity", "crash intensity", ".0f"),
+    ("steer", "avg steer %", ".1f"),
+    ("brake", "avg brake %", ".1f"),
 )
 SUCCESS_DISTANCE = 100.0  # metres, as the paper
 
@@ -157,13 +157,6 @@ def evaluate(policy: Any, args: argparse.Namespace, seed: int) -> dict[str, floa
     }
 
 
-def mean_se(values: list[float]) -> tuple[float, float]:
-    """Mean and standard error of the mean (nan with one value)."""
-    mean = statistics.fmean(values)
-    se = statistics.stdev(values) / math.sqrt(len(values)) if len(values) > 1 else float("nan")
-    return mean, se
-
-
 def print_table(results: list[dict[str, Any]], algos: list[str]) -> None:
     name_width = max(len(NAMES[a]) for a in algos)
     cells = {}
@@ -172,9 +165,9 @@ def print_table(results: list[dict[str, Any]], algos: list[str]) -> None:
         if not rows:
             continue
         cells[algo] = []
-        for key, _, fmt in COLUMNS:
-            mean, se = mean_se([r[key] for r in rows])
-            cells[algo].append(fmt.format(mean) + ("" if math.isnan(se) else " +- " + fmt.format(se)))
+        for key, _, spec in COLUMNS:
+            mean, sem = mean_and_sem([r[key] for r in rows])
+            cells[algo].append(format_mean_sem(mean, sem, spec, separator=" +- "))
     widths = [max(len(title), *(len(c[i]) for c in cells.values())) for i, (_, title, _) in enumerate(COLUMNS)]
     print("  ".join([" " * name_width] + [title.rjust(w) for (_, title, _), w in zip(COLUMNS, widths, strict=True)]))
     for algo, row in cells.items():

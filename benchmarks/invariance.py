@@ -2,10 +2,10 @@
 
 Each method trains on dm-control cheetah-run with natural-video backgrounds (the offline default: pans over
 photographs; training uses the first half of :data:`sb3_dbc.envs.distractors.DEFAULT_PHOTOS`), for the same
-agent-step budget and seeds (CPU-scale hyperparameters of ``pixel_sweep.py``). Each trained critic encoder is then
-scored by :func:`sb3_dbc.analysis.invariance_score` (mean L1 distance between latents of one state under different
-backgrounds / mean L1 distance between latents of different states under one background; 0 = the background is
-ignored) on backgrounds it never saw:
+agent-step budget and seeds (CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.sweep`). Each trained critic
+encoder is then scored by :func:`sb3_dbc.analysis.invariance_score` (mean L1 distance between latents of one state
+under different backgrounds / mean L1 distance between latents of different states under one background; 0 = the
+background is ignored) on backgrounds it never saw:
 
 - ``held-out video``: pans over the other half of the photographs;
 - ``ideal gas``: the simple distractor (moving discs), never seen in training;
@@ -18,8 +18,8 @@ over seeds and its ratio to SAC's (the same encoder trained by the critic alone)
 
 Run: ``python benchmarks/invariance.py`` (3 seeds x 3 methods x 2500 agent steps at 32x32, action repeat 4: 20 min
 measured on a busy 2-core machine with 2 workers, see docs/results.md); ``--quick`` for a smoke run. Results land in
-``benchmarks/output/invariance/`` (one folder per run, ``summary.md``, ``summary.json``); a rerun reuses finished
-runs.
+``benchmarks/output/invariance/`` next to this script, whatever the working directory (one folder per run,
+``summary.md``, ``summary.json``); a rerun reuses finished runs.
 """
 
 from __future__ import annotations
@@ -30,10 +30,20 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pixel_sweep import METHOD_CLASSES, METHOD_LABELS, RunSpec, add_common_arguments, limit_threads, mean_and_sem, run_sweep
-
 import sb3_dbc
+from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
+from sb3_dbc.experiments.sweep import (
+    METHOD_CLASSES,
+    METHOD_LABELS,
+    RunSpec,
+    add_common_arguments,
+    limit_threads,
+    run_sweep,
+)
+
+#: Default output folder, found from this file so that the script runs from any working directory.
+OUTPUT = Path(__file__).resolve().parent / "output" / "invariance"
 
 TRAIN_PHOTOS = list(DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2])
 HELD_OUT_PHOTOS = list(DEFAULT_PHOTOS[len(DEFAULT_PHOTOS) // 2 :])
@@ -147,12 +157,8 @@ def summarize(results: list[dict[str, Any]], methods: list[str], note: str) -> s
         row = {name: mean_and_sem([run["analysis"][name]["score"] for run in runs]) for name in settings}
         row["final return"] = mean_and_sem([run["final_return"] for run in runs])
         summary[method] = row
-        cells = [f"{mean:.3f} ± {sem:.3f}" for mean, sem in (row[name] for name in settings)]
-        lines.append(
-            f"| {METHOD_LABELS[method]} | "
-            + " | ".join(cells)
-            + f" | {row['final return'][0]:.1f} ± {row['final return'][1]:.1f} |"
-        )
+        cells = [format_mean_sem(*row[name], ".3f") for name in settings]
+        lines.append(f"| {METHOD_LABELS[method]} | " + " | ".join(cells) + f" | {format_mean_sem(*row['final return'])} |")
     if "sac" in summary:
         lines += ["", "Ratio of mean score to SAC (same encoder), per setting (< 1: more invariant than SAC):"]
         for method in methods:
@@ -177,7 +183,7 @@ def summarize(results: list[dict[str, Any]], methods: list[str], note: str) -> s
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_common_arguments(parser, steps=2500, output="benchmarks/output/invariance")
+    add_common_arguments(parser, steps=2500, output=OUTPUT)
     parser.add_argument("--final-episodes", type=int, default=5, help="episodes of the final evaluation")
     parser.add_argument(
         "--saved-runs",

@@ -35,11 +35,14 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from sb3_dbc.plotting import env_folder_name, find_runs
+from sb3_dbc.zoo_logs import env_folder_name, find_runs
 
 PAPER_ALGOS = ("dbcsac", "encodersac", "reconstructionsac", "contrastivesac", "deepmdpsac")
 PAPER_TASKS = ("cheetah-run", "walker-walk", "finger-spin")
-CONFIG_FOLDER = Path(__file__).resolve().parent.parent / "zoo_configs"
+#: The repository: configs and the default log folder are found from this file, whatever the working directory.
+REPOSITORY = Path(__file__).resolve().parent.parent
+CONFIG_FOLDER = REPOSITORY / "zoo_configs"
+LOG_FOLDER = REPOSITORY / "logs" / "paper_scale"
 
 
 def env_id(task: str) -> str:
@@ -82,7 +85,9 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=10)
     parser.add_argument("--video-dir", default=None, help="folder of background videos (Kinetics-400 driving_car)")
     parser.add_argument("--device", default="cuda")
-    parser.add_argument("-f", "--log-folder", type=Path, default=Path("logs/paper_scale"))
+    parser.add_argument(
+        "-f", "--log-folder", type=Path, default=LOG_FOLDER, help="rl_zoo3 log folder (default: <repository>/logs/paper_scale)"
+    )
     parser.add_argument("--jobs", type=int, default=1, help="runs trained at once")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing")
     parser.add_argument("extra", nargs="*", help="after --: more `sb3-dbc train` arguments, e.g. -- -params batch_size:512")

@@ -1,4 +1,4 @@
-"""Shared machinery of the CPU-scale pixel experiments (``invariance.py``, ``distractor_control.py``).
+"""Resumable sweeps of CPU-scale pixel training runs (used by ``benchmarks/invariance.py`` and ``distractor_control.py``).
 
 A sweep is a list of :class:`RunSpec`; :func:`run_sweep` trains them in worker processes (one torch thread each, so
 two workers fill a 2-core machine), writes each run's ``result.json`` (and SB3's ``evaluations.npz``) into its own
@@ -26,6 +26,8 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
+
+from sb3_dbc.common.checks import check_choice, check_int
 
 METHOD_CLASSES = {"dbcsac": "DBCSAC", "sac": "EncoderSAC", "reconstruction": "ReconstructionSAC", "dbcsac_robust": "DBCSAC"}
 METHOD_LABELS = {
@@ -85,10 +87,8 @@ class RunSpec:
     analysis_module: str = ""
 
     def __post_init__(self) -> None:
-        if self.method not in METHOD_CLASSES:
-            raise ValueError(f"Unknown method {self.method!r}; accepted: {', '.join(METHOD_CLASSES)}")
-        if self.steps < 1:
-            raise ValueError(f"steps must be >= 1, got {self.steps}")
+        check_choice("method", self.method, METHOD_CLASSES)
+        check_int("steps", self.steps, minimum=1)
 
     @property
     def name(self) -> str:
@@ -167,12 +167,21 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
     return result
 
 
+def _settings(spec: dict[str, Any]) -> dict[str, Any]:
+    # Everything but the folder: the result is found through the folder, which may be written relative or absolute.
+    return {key: value for key, value in spec.items() if key != "folder"}
+
+
 def load_result(spec: RunSpec) -> dict[str, Any] | None:
+    """The stored ``result.json`` of ``spec``'s folder, or ``None`` when the run has not finished.
+
+    :raises ValueError: the stored run had other settings (its folder aside).
+    """
     path = Path(spec.folder) / "result.json"
     if not path.is_file():
         return None
     result = json.loads(path.read_text())
-    if result["spec"] != json.loads(json.dumps(asdict(spec))):
+    if _settings(result["spec"]) != _settings(json.loads(json.dumps(asdict(spec)))):
         raise ValueError(
             f"{path} was written by a run with other settings; delete it (or use another --output) to rerun: "
             f"stored {result['spec']}, asked {asdict(spec)}"
@@ -180,14 +189,23 @@ def load_result(spec: RunSpec) -> dict[str, Any] | None:
     return result
 
 
-def run_sweep(specs: Sequence[RunSpec], workers: int, report: Callable[[dict[str, Any]], str]) -> list[dict[str, Any]]:
+def run_sweep(
+    specs: Sequence[RunSpec],
+    workers: int,
+    report: Callable[[dict[str, Any]], str],
+    run: Callable[[RunSpec], dict[str, Any]] = train_run,
+) -> list[dict[str, Any]]:
     """
     Train every spec that has no result yet, ``workers`` at a time, printing ``report(result)`` as runs finish.
 
+    :param specs: the runs.
+    :param workers: runs at once, each in its own spawned process.
+    :param report: one line about a result, printed for stored and new results.
+    :param run: what trains one spec in a worker and writes its ``result.json`` (a picklable, module-level
+        function): :func:`train_run`.
     :return: the results in the order of ``specs``.
     """
-    if workers < 1:
-        raise ValueError(f"workers must be >= 1, got {workers}")
+    workers = check_int("workers", workers, minimum=1)
     results: dict[str, dict[str, Any]] = {}
     todo = []
     for spec in specs:
@@ -203,7 +221,7 @@ def run_sweep(specs: Sequence[RunSpec], workers: int, report: Callable[[dict[str
         # spawn: each worker gets its own fresh MuJoCo/EGL and torch state (fork would copy the parent's).
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = {pool.submit(train_run, spec): spec for spec in todo}
+            futures = {pool.submit(run, spec): spec for spec in todo}
             for future in as_completed(futures):
                 result = future.result()
                 results[futures[future].folder] = result
@@ -213,13 +231,14 @@ def run_sweep(specs: Sequence[RunSpec], workers: int, report: Callable[[dict[str
     return [results[spec.folder] for spec in specs]
 
 
-def mean_and_sem(values: Sequence[float]) -> tuple[float, float]:
-    mean = statistics.mean(values)
-    sem = statistics.stdev(values) / len(values) ** 0.5 if len(values) > 1 else 0.0
-    return mean, sem
+def add_common_arguments(parser: Any, steps: int, output: str | Path) -> None:
+    """Add the arguments every sweep script takes (seeds, methods, steps, image size, workers, output, ``--quick``).
 
-
-def add_common_arguments(parser: Any, steps: int, output: str) -> None:
+    :param parser: an ``argparse.ArgumentParser``.
+    :param steps: default agent steps per run.
+    :param output: default output folder (pass one found from the script's own path, so any working directory works).
+    """
+    output = str(output)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS), choices=list(METHOD_CLASSES))
     parser.add_argument("--steps", type=int, default=steps, help=f"agent steps per run (default {steps})")
