@@ -203,9 +203,9 @@ def test_invariance_score_errors(cheetah_gas):
     finally:
         plain.close()
         small.close()
-    with pytest.raises(ValueError, match="n_backgrounds must be >= 2, got 1"):
+    with pytest.raises(ValueError, match="n_backgrounds must be an integer >= 2, got 1"):
         invariance_score(model, cheetah_gas, n_states=4, n_backgrounds=1)
-    with pytest.raises(TypeError, match="n_states must be an int"):
+    with pytest.raises(TypeError, match=r"n_states must be an integer >= 2, got 2.5 \(float\)"):
         invariance_score(model, cheetah_gas, n_states=2.5)
     with pytest.raises(ValueError, match="Unknown actions 'greedy'"):
         invariance_score(model, cheetah_gas, n_states=2, actions="greedy")
@@ -285,11 +285,11 @@ def test_latent_tsne_writes_a_png_of_the_requested_size(walker_gas, tmp_path):
 
 def test_latent_tsne_errors(walker_gas, tmp_path):
     model = tiny_dbcsac(walker_gas)
-    with pytest.raises(ValueError, match="perplexity must be in"):
+    with pytest.raises(ValueError, match=r"perplexity must be a number in \(0, 10\) \(below n_points\), got 10"):
         latent_tsne(model, walker_gas, n_points=10, path=tmp_path / "a.png", perplexity=10)
-    with pytest.raises(ValueError, match="n_points must be >= 5"):
+    with pytest.raises(ValueError, match="n_points must be an integer >= 5, got 3"):
         latent_tsne(model, walker_gas, n_points=3, path=tmp_path / "a.png")
-    with pytest.raises(ValueError, match="figsize must be"):
+    with pytest.raises(ValueError, match="figsize width must be a number > 0 inches, got 0"):
         latent_tsne(model, walker_gas, n_points=10, path=tmp_path / "a.png", figsize=(0, 3))
     with pytest.raises(ValueError, match=r"tsne_kwargs \['random_state'\]"):
         latent_tsne(model, walker_gas, n_points=10, path=tmp_path / "a.png", tsne_kwargs={"random_state": 1})
@@ -330,7 +330,7 @@ def test_evaluate_zero_shot_errors(walker_gas):
         evaluate_zero_shot(model, dict(domain="cartpole", task="swingup", **FAST))
     with pytest.raises(TypeError, match="make_dmc_env kwargs"):
         evaluate_zero_shot(model, "walker-walk")
-    with pytest.raises(ValueError, match="n_eval_episodes must be >= 1"):
+    with pytest.raises(ValueError, match="n_eval_episodes must be an integer >= 1, got 0"):
         evaluate_zero_shot(model, walker_gas, n_eval_episodes=0)
 
 
@@ -460,5 +460,5 @@ def test_distractor_gallery_errors(tmp_path):
         distractor_gallery("cheetah", "run", ["fog"], tmp_path / "g.png")
     with pytest.raises(TypeError, match=r"settings\['x'\] must be a dict"):
         distractor_gallery("cheetah", "run", {"x": "ideal_gas"}, tmp_path / "g.png")
-    with pytest.raises(ValueError, match="n_frames must be >= 1"):
+    with pytest.raises(ValueError, match="n_frames must be an integer >= 1, got 0"):
         distractor_gallery("cheetah", "run", ["none"], tmp_path / "g.png", n_frames=0)

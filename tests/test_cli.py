@@ -1,4 +1,4 @@
-"""The ``sb3-dbc`` command line: bad input, a tiny train / enjoy / plot, and two Optuna workers on one journal file.
+"""The ``sb3-dbc`` command line: bad input, a tiny train / enjoy / plot, two Optuna workers on one journal file.
 
 Runs use the real DBCSAC on a registered distractor id with tiny settings (32x32 frames, action repeat 8, 2-second
 episodes = 25 agent steps, a few hundred agent steps). Log folders live under pytest's tmp_path.
@@ -12,39 +12,10 @@ from pathlib import Path
 import numpy as np
 import optuna
 import pytest
-import yaml
+from cli_fixtures import ENV_ID, REPO, TINY_ENTRY, error_of, tiny_config_fixture, write_config  # noqa: F401  (the tiny_config fixture)
 
-from sb3_dbc import plotting, zoo
+from sb3_dbc import zoo, zoo_logs
 from sb3_dbc.cli import CLIError, main, resolve_config
-
-ENV_ID = "sb3_dbc/cartpole-swingup-ideal_gas-v0"
-REPO = Path(__file__).resolve().parent.parent
-TINY_ENTRY = {
-    "n_timesteps": 100,
-    "policy": "CnnPolicy",
-    "buffer_size": 200,
-    "batch_size": 16,
-    "learning_starts": 30,
-    "policy_kwargs": "dict(net_arch=[32, 32], features_extractor_kwargs=dict(features_dim=8))",
-    "env_kwargs": {
-        "image_size": 32,
-        "frame_stack": 2,
-        "action_repeat": 8,
-        "render_quality": "fast",
-        "task_kwargs": {"time_limit": 2},
-    },
-    "eval_env_kwargs": {"distractor": "video"},
-}
-
-
-def write_config(path, entries):
-    path.write_text(yaml.safe_dump(entries))
-    return str(path)
-
-
-@pytest.fixture(scope="module")
-def tiny_config(tmp_path_factory):
-    return write_config(tmp_path_factory.mktemp("conf") / "tiny.yml", {ENV_ID: TINY_ENTRY})
 
 
 def run_cli(args, cwd, timeout=300):
@@ -58,11 +29,6 @@ def run_cli(args, cwd, timeout=300):
 # ----------------------------------------------------------------------------------------------------------------
 # Bad input: one message, exit code 2
 # ----------------------------------------------------------------------------------------------------------------
-
-
-def error_of(capsys, args):
-    assert main(args) == 2
-    return capsys.readouterr().err
 
 
 def test_unknown_command_and_help(capsys):
@@ -156,11 +122,11 @@ def test_train_writes_rl_zoo3_layout_with_effective_env_kwargs(trained):
     with np.load(run / "evaluations.npz") as data:
         assert list(data["timesteps"]) == [50, 100]
         assert data["ep_lengths"].tolist() == [[25], [25]]  # 2-second episodes at action repeat 8
-    config = plotting.read_run_file(run / name / "config.yml")
+    config = zoo_logs.read_run_file(run / name / "config.yml")
     merged = {**TINY_ENTRY["env_kwargs"], "frame_stack": 3}  # --env-kwargs merged over the YAML, key by key
     assert config["env_kwargs"] == merged
     assert config["eval_env_kwargs"] == {**merged, "distractor": "video"}
-    assert plotting.read_run_file(run / name / "args.yml")["env_kwargs"] == merged
+    assert zoo_logs.read_run_file(run / name / "args.yml")["env_kwargs"] == merged
     assert "eval_env_kwargs=" in result.stdout and "'distractor': 'video'" in result.stdout
 
 
@@ -219,26 +185,3 @@ def test_two_workers_share_one_study_through_a_journal_file(tmp_path, tiny_confi
     assert sorted(trial.number for trial in complete) == [0, 1]
     assert {"bisim_coef", "encoder_tau", "transition_model"} <= set(complete[0].params)
     assert len(list((tmp_path / "logs" / "dbcsac").glob("report_*.csv"))) == 2
-
-
-# ----------------------------------------------------------------------------------------------------------------
-# demo (with a tiny config; `make demo` runs zoo_configs/demo.yml)
-# ----------------------------------------------------------------------------------------------------------------
-
-
-def test_demo_writes_model_curve_and_frames(tmp_path, tiny_config, capsys):
-    out = tmp_path / "demo"
-    args = ["demo", "--output", str(out), "-conf", tiny_config, "-n", "50", "--eval-freq", "25", "--n-frames", "3"]
-    assert main(args) == 0
-    printed = capsys.readouterr().out
-    assert "budget: 50 agent steps = 400 environment steps (action repeat 8)" in printed
-    for name in ("learning_curve.png", "final_returns.csv", "observation_frames.png", "summary.txt"):
-        assert (out / name).stat().st_size > 0, name
-    assert list((out / "logs" / "dbcsac").glob("*/sb3_dbc-cartpole-swingup-ideal_gas-v0.zip"))
-    assert "distractor': 'video'" in (out / "summary.txt").read_text()  # evaluation setting of the tiny config
-    # A rerun replaces its own log folder (one run in the plot), but never a folder it did not make.
-    assert main(args) == 0
-    assert len(list((out / "logs" / "dbcsac").glob("sb3_dbc-*_[0-9]"))) == 1
-    (tmp_path / "other" / "logs").mkdir(parents=True)
-    err = error_of(capsys, ["demo", "--output", str(tmp_path / "other"), "-conf", tiny_config])
-    assert "exists and was not made by `sb3-dbc demo`" in err

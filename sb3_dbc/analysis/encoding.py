@@ -16,18 +16,18 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.preprocessing import preprocess_obs
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from sb3_dbc.common.checks import check_choice, check_int
+
 #: Accepted ``extractor`` names: whose features extractor encodes the observations.
 EXTRACTORS = ("critic", "actor")
 
 
 def _check_extractor(extractor: str) -> None:
-    if extractor not in EXTRACTORS:
-        raise ValueError(f"Unknown extractor {extractor!r}; accepted: {', '.join(repr(e) for e in EXTRACTORS)}.")
+    check_choice("extractor", extractor, EXTRACTORS)
 
 
 def _check_batch_size(batch_size: int) -> None:
-    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or batch_size < 1:
-        raise ValueError(f"batch_size must be an int >= 1, got {batch_size!r}.")
+    check_int("batch_size", batch_size, minimum=1)
 
 
 def check_model(model: object) -> BaseAlgorithm:

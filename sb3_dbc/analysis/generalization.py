@@ -14,7 +14,8 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_dbc.analysis.encoding import check_model
-from sb3_dbc.analysis.rollout import check_positive_int, check_spaces_match
+from sb3_dbc.analysis.rollout import check_spaces_match
+from sb3_dbc.common.checks import check_int
 
 
 def evaluate_zero_shot(
@@ -43,7 +44,7 @@ def evaluate_zero_shot(
     :return: ``{"mean_return", "std_return", "episode_returns", "episode_lengths", "n_episodes"}``.
     """
     check_model(model)
-    n_eval_episodes = check_positive_int("n_eval_episodes", n_eval_episodes, 1)
+    n_eval_episodes = check_int("n_eval_episodes", n_eval_episodes, minimum=1)
     built = isinstance(env, Mapping)
     if built:
         from sb3_dbc.envs.dmc import make_dmc_env

@@ -10,6 +10,8 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
+from sb3_dbc.common.checks import check_choice, check_int
+
 #: Accepted ``actions`` names: who picks the actions while states are visited.
 ACTION_SOURCES = ("model", "random")
 
@@ -17,12 +19,8 @@ WrapperT = TypeVar("WrapperT", bound=gym.Env)
 
 
 def check_positive_int(name: str, value: Any, minimum: int = 1) -> int:
-    """Return ``value`` as an int, or raise a clear error if it is not an integer >= ``minimum``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an int >= {minimum}, got {value!r} ({type(value).__name__}).")
-    if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value}.")
-    return int(value)
+    """:func:`sb3_dbc.common.checks.check_int` with a lower bound (the name ``gallery`` and ``invariance`` import)."""
+    return check_int(name, value, minimum=minimum)
 
 
 def as_gym_env(env: gym.Env | VecEnv) -> gym.Env:
@@ -82,8 +80,7 @@ def iter_rollout(
     :param deterministic: with "model": the policy's deterministic action instead of a sample.
     :param seed: seeds the first reset and the random actions.
     """
-    if actions not in ACTION_SOURCES:
-        raise ValueError(f"Unknown actions {actions!r}; accepted: {', '.join(repr(a) for a in ACTION_SOURCES)}.")
+    check_choice("actions", actions, ACTION_SOURCES)
     if actions == "model" and model is None:
         raise ValueError("actions='model' needs a model.")
     env.action_space.seed(seed)

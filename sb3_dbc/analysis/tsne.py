@@ -19,7 +19,8 @@ from sb3_dbc.analysis.encoding import (
     get_features_extractor,
     value_estimates,
 )
-from sb3_dbc.analysis.rollout import as_gym_env, check_positive_int, check_spaces_match, find_wrapper, iter_rollout
+from sb3_dbc.analysis.rollout import as_gym_env, check_spaces_match, find_wrapper, iter_rollout
+from sb3_dbc.common.checks import check_int, check_number
 from sb3_dbc.envs.visualize import frame_strip
 from sb3_dbc.envs.wrappers import ChannelFrameStack
 
@@ -65,8 +66,8 @@ def collect_observations(
     :param seed: seeds the reset and the random actions.
     :return: ``(n_observations, *observation_shape)`` array.
     """
-    n_observations = check_positive_int("n_observations", n_observations, 1)
-    sample_every = check_positive_int("sample_every", sample_every, 1)
+    n_observations = check_int("n_observations", n_observations, minimum=1)
+    sample_every = check_int("sample_every", sample_every, minimum=1)
     gym_env = as_gym_env(env)
     kept = []
     for step, (obs, _) in enumerate(iter_rollout(model, gym_env, actions, deterministic, seed)):
@@ -140,17 +141,17 @@ def latent_tsne(
     :return: a :class:`LatentTSNE` with the embedding, values, latents, observations and the PNG path.
     """
     check_model(model)
-    n_points = check_positive_int("n_points", n_points, 5)
-    n_thumbnails = check_positive_int("n_thumbnails", n_thumbnails, 0)
-    dpi = check_positive_int("dpi", dpi, 1)
-    if len(figsize) != 2 or not all(float(side) > 0 for side in figsize):
-        raise ValueError(f"figsize must be (width, height) in inches, both > 0, got {figsize!r}.")
+    n_points = check_int("n_points", n_points, minimum=5)
+    n_thumbnails = check_int("n_thumbnails", n_thumbnails, minimum=0)
+    dpi = check_int("dpi", dpi, minimum=1)
+    if not isinstance(figsize, (tuple, list)) or len(figsize) != 2:
+        raise ValueError(f"figsize must be (width, height) in inches, got {figsize!r}")
+    for side_name, side in zip(("width", "height"), figsize, strict=True):
+        check_number(f"figsize {side_name}", side, minimum=0, low_open=True, why=" inches")
     if perplexity is None:
         perplexity = min(30.0, (n_points - 1) / 3.0)
-    if not 0 < perplexity < n_points:
-        raise ValueError(f"perplexity must be in (0, n_points={n_points}), got {perplexity!r}.")
-    if not thumbnail_size > 0:
-        raise ValueError(f"thumbnail_size must be > 0 inches, got {thumbnail_size!r}.")
+    check_number("perplexity", perplexity, minimum=0, maximum=n_points, low_open=True, high_open=True, why=" (below n_points)")
+    check_number("thumbnail_size", thumbnail_size, minimum=0, low_open=True, why=" inches")
     tsne_kwargs = dict(tsne_kwargs or {})
     reserved = {"n_components", "perplexity", "random_state"} & set(tsne_kwargs)
     if reserved:

@@ -1,0 +1,112 @@
+"""The benchmark machinery (sb3_dbc.experiments): the sweep's resume and the update-timing helpers, without training."""
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stable_baselines3.common.buffers import ReplayBuffer
+
+from sb3_dbc.experiments import sweep, timing
+from sb3_dbc.experiments.sweep import RunSpec, load_result, run_sweep
+
+
+def fake_run(spec: RunSpec) -> dict:
+    """Stands in for train_run in the sweep's worker: writes result.json at once (and a mark that it ran)."""
+    folder = Path(spec.folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    result = {"spec": json.loads(json.dumps(sweep.asdict(spec))), "final_return": float(spec.seed), "seconds": 0.0}
+    (folder / "result.json").write_text(json.dumps(result))
+    (folder / "ran").touch()
+    return result
+
+
+def refuse_to_run(spec: RunSpec) -> dict:
+    raise AssertionError(f"{spec.folder} has a result and must not run again")
+
+
+def specs_in(folder: Path, steps: int = 10) -> list[RunSpec]:
+    return [RunSpec("dbcsac", "cartpole", "swingup", seed, steps, str(folder / f"dbcsac_seed{seed}")) for seed in (0, 1)]
+
+
+def report(result: dict) -> str:
+    return f"seed {result['spec']['seed']}: {result['final_return']}"
+
+
+def test_a_finished_runs_result_makes_a_rerun_skip_it(tmp_path, capsys):
+    first, second = specs_in(tmp_path)
+    fake_run(first)  # a run that finished earlier
+    (Path(first.folder) / "ran").unlink()
+    results = run_sweep([first, second], workers=1, report=report, run=fake_run)
+    assert [result["final_return"] for result in results] == [0.0, 1.0]  # in the order of the specs
+    assert not (Path(first.folder) / "ran").exists() and (Path(second.folder) / "ran").exists()
+    printed = capsys.readouterr().out
+    assert "[stored] seed 0: 0.0" in printed and "1 runs to train (1 stored)" in printed
+    # Every run has its result now: a rerun trains nothing.
+    again = run_sweep([first, second], workers=2, report=report, run=refuse_to_run)
+    assert again == results
+    assert "0 new runs" in capsys.readouterr().out
+
+
+def test_a_stored_result_with_other_settings_is_refused(tmp_path):
+    spec, _ = specs_in(tmp_path)
+    assert load_result(spec) is None
+    fake_run(spec)
+    assert load_result(spec)["final_return"] == 0.0
+    longer, _ = specs_in(tmp_path, steps=20)
+    with pytest.raises(ValueError, match="written by a run with other settings"):
+        load_result(longer)
+    # The folder may be written another way (relative or absolute): only the settings are compared.
+    moved = RunSpec(**{**sweep.asdict(spec), "folder": str(Path(spec.folder).resolve())})
+    assert load_result(moved)["final_return"] == 0.0
+
+
+def test_run_spec_and_sweep_check_their_arguments(tmp_path):
+    with pytest.raises(ValueError, match="Unknown method 'dbc'"):
+        RunSpec("dbc", "cartpole", "swingup", 0, 10, str(tmp_path))
+    with pytest.raises(ValueError, match="steps must be an integer >= 1, got 0"):
+        RunSpec("sac", "cartpole", "swingup", 0, 0, str(tmp_path))
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        run_sweep([], workers=0, report=report)
+
+
+def test_common_sweep_arguments(tmp_path):
+    parser = argparse.ArgumentParser()
+    sweep.add_common_arguments(parser, steps=123, output=tmp_path / "out")
+    args = parser.parse_args([])
+    assert (args.steps, args.output, args.seeds) == (123, str(tmp_path / "out"), [0, 1, 2])
+    assert args.methods == ["dbcsac", "sac", "reconstruction"]
+
+
+class CountingModel:
+    def __init__(self, log: list) -> None:
+        self.log = log
+
+    def train(self, gradient_steps: int, batch_size: int) -> None:
+        self.log.append((self, gradient_steps, batch_size))
+
+
+def test_time_train_steps_interleaves_the_contenders_and_prints_ratios(capsys):
+    log: list = []
+    contenders = {"a": CountingModel(log), "b": CountingModel(log)}
+    args = argparse.Namespace(rounds=3, steps=2, batch_size=8, device="cpu", channels=9, image_size=16, action_dim=2)
+    per_step = timing.time_train_steps(contenders, args)
+    assert [len(times) for times in per_step.values()] == [3, 3]
+    assert [model for model, _, _ in log] == [contenders["a"], contenders["b"]] * 3  # one of each per round
+    assert {(steps, batch) for _, steps, batch in log} == {(2, 8)}
+    timing.print_timings({"a": [2.0, 4.0, 3.0], "b": [6.0, 6.0, 6.0]}, "a", args, "note")
+    lines = capsys.readouterr().out.splitlines()
+    assert "batch 8, obs 9x16x16, 2-d actions, note; 3 rounds x 2 steps" in lines[0]
+    assert lines[2].split()[1:] == ["3.0", "2.0", "1.00"] and lines[3].split()[1:] == ["6.0", "6.0", "2.00"]
+
+
+def test_timing_arguments_and_the_replay_buffer_filled_directly():
+    args = timing.parse_timing_arguments("d", steps=5, transitions=600, argv=["--quick"])
+    assert (args.image_size, args.rounds, args.steps, args.transitions) == (48, 2, 2, 200)
+    assert timing.parse_timing_arguments("d", steps=5, transitions=600, argv=[]).steps == 5
+    env = timing.ShapesOnlyEnv(channels=6, size=8, action_dim=3)
+    buffer = ReplayBuffer(10, env.observation_space, env.action_space)
+    timing.fill_buffer(buffer, 4, np.random.default_rng(0))
+    assert buffer.pos == 4 and buffer.observations[:4].any() and not buffer.observations[4:].any()
+    assert buffer.sample(2).observations.shape == (2, 6, 8, 8)
