@@ -302,11 +302,11 @@ def enjoy_command(argv: Sequence[str]) -> int:
         if not known.no_render and not _display_available():
             raise CLIError("no display to render to (needs $DISPLAY and pygame): pass --no-render")
     # The stand-in only changes how enjoy loads the model; the registry entry is restored afterwards.
-    # Every DBCSAC subclass (the baselines too) gets it: rl_zoo3 would rebuild their full replay buffer.
-    from sb3_dbc.dbc import DBCSAC
+    # Every method on the ObjectiveSAC scaffold gets it: rl_zoo3 would rebuild their full replay buffer.
+    from sb3_dbc.objective_sac import ObjectiveSAC
 
     saved = ALGOS.get(algo)
-    if isinstance(saved, type) and issubclass(saved, DBCSAC):
+    if isinstance(saved, type) and issubclass(saved, ObjectiveSAC):
         ALGOS[algo] = _LoadWithoutReplayMemory(saved)  # type: ignore[assignment]
     try:
         with _rl_zoo3_call(f"{PROG} enjoy", argv):

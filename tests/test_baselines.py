@@ -1,7 +1,6 @@
-"""The comparison methods (sb3_dbc.baselines) and DBCSAC's bisimulation variants (MICo, SimSR, robust DBC):
-learning on a tiny image env, logged losses, save/load, gradient routing particular to each, the generic hooks
-(skipped auxiliary step, objective targets), argument checks, zoo registration and configs, and a tiny
-`sb3-dbc train`."""
+"""The comparison methods (sb3_dbc.baselines) and DBCSAC's bisimulation distances (MICo, SimSR, robust DBC):
+learning on a tiny image env, logged losses, save/load, gradient routing particular to each, argument checks, zoo
+registration and configs, and a tiny `sb3-dbc train`. The scaffold itself is tested in test_objective_sac.py."""
 
 import math
 import os
@@ -15,14 +14,12 @@ import pytest
 import torch as th
 import yaml
 from dbc_fakes import TinyImageEnv, TinyStateEnv, single_thread  # noqa: F401  (single_thread is a fixture)
-from gymnasium import spaces
 from stable_baselines3.common.logger import KVWriter, Logger, configure
 from torch import nn
 
-from sb3_dbc import DBCSAC
+from sb3_dbc import DBCSAC, ObjectiveSAC
 from sb3_dbc.baselines import (
     BASELINES,
-    BisimVariantSAC,
     CastroBisimSAC,
     ContrastiveSAC,
     DeepMDPSAC,
@@ -30,7 +27,6 @@ from sb3_dbc.baselines import (
     ReconstructionSAC,
 )
 from sb3_dbc.objectives import (
-    AuxiliaryObjective,
     BisimulationObjective,
     CastroBisimObjective,
     ContrastiveObjective,
@@ -38,12 +34,11 @@ from sb3_dbc.objectives import (
     NoAuxiliaryObjective,
     ReconstructionObjective,
 )
-from sb3_dbc.objectives.variants import BisimulationVariantObjective
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
 REPO = Path(__file__).resolve().parent.parent
-VARIANT_OPTIONS = ("bisim_distance", "mico_beta", "simsr_reward_scale", "latent_max_norm", "intrinsic_reward_coef")
+VARIANT_OPTIONS = ("bisim_distance", "latent_max_norm", "intrinsic_reward_coef")
 SAC_KEYS = {"critic_loss", "actor_loss", "ent_coef", "ent_coef_loss", "latent_norm", "learning_rate", "n_updates"}
 
 
@@ -109,20 +104,20 @@ CASES = [
     # DBCSAC's bisimulation variants: MICo, SimSR, and the robust-DBC guards on DBC's distance.
     (
         DBCSAC,
-        {"bisim_distance": "mico", "mico_beta": 0.2},
-        BisimulationVariantObjective,
+        {"bisim_distance": "mico", "bisim_distance_kwargs": {"beta": 0.2}},
+        BisimulationObjective,
         {"bisim_loss", "transition_loss", "reward_loss"},
     ),
     (
         DBCSAC,
-        {"bisim_distance": "simsr", "simsr_reward_scale": 0.01},
-        BisimulationVariantObjective,
+        {"bisim_distance": "simsr", "bisim_distance_kwargs": {"reward_scale": 0.01}},
+        BisimulationObjective,
         {"bisim_loss", "transition_loss", "reward_loss"},
     ),
     (
         DBCSAC,
         {"latent_max_norm": 5.0, "intrinsic_reward_coef": 0.1, "update_order": "sequential"},
-        BisimulationVariantObjective,
+        BisimulationObjective,
         {"bisim_loss", "transition_loss", "reward_loss", "intrinsic_reward"},
     ),
 ]
@@ -132,7 +127,7 @@ CASE_IDS = [c[0].__name__ if c[0] is not DBCSAC else f"DBCSAC-{c[1].get('bisim_d
 @pytest.mark.parametrize(("algo", "kwargs", "objective_class", "objective_keys"), CASES, ids=CASE_IDS)
 def test_learn_log_save_load(tmp_path, algo, kwargs, objective_class, objective_keys):
     model = algo("CnnPolicy", image_env(), **tiny(**kwargs))
-    assert isinstance(model, DBCSAC) and type(model.policy.aux_objective) is objective_class
+    assert isinstance(model, ObjectiveSAC) and type(model.policy.aux_objective) is objective_class
     writer = CaptureWriter()
     model.set_logger(Logger(folder=None, output_formats=[writer]))
     model.learn(60, log_interval=1)
@@ -154,6 +149,8 @@ def test_learn_log_save_load(tmp_path, algo, kwargs, objective_class, objective_
         assert getattr(loaded, name) == value, name
         if name in VARIANT_OPTIONS:
             assert getattr(loaded.policy.aux_objective, name) == value, name  # the objective got it too
+    if "bisim_distance_kwargs" in kwargs:
+        assert loaded.policy.aux_objective.distance_options == kwargs["bisim_distance_kwargs"]
     saved, restored = model.policy.state_dict(), loaded.policy.state_dict()
     assert saved.keys() == restored.keys()
     assert all(th.equal(saved[key], restored[key]) for key in saved)
@@ -209,91 +206,14 @@ def test_reconstruction_decoder_mirrors_the_encoder_and_decays_its_weights():
 
 
 @pytest.mark.parametrize(
-    ("kwargs", "objective_class"),
-    [
-        ({}, BisimulationObjective),
-        ({"bisim_distance": "l1"}, BisimulationObjective),
-        ({"bisim_distance": "mico"}, BisimulationVariantObjective),
-        ({"bisim_distance": "simsr"}, BisimulationVariantObjective),
-        ({"bisim_distance": "l1", "latent_max_norm": 5.0}, BisimulationVariantObjective),
-        ({"intrinsic_reward_coef": 0.1}, BisimulationVariantObjective),
-    ],
+    "kwargs",
+    [{}, {"bisim_distance": "l1"}, {"bisim_distance": "mico"}, {"bisim_distance": "l1", "latent_max_norm": 5.0}],
 )
-def test_dbcsac_trains_dbcs_objective_unless_a_variant_is_asked_for(kwargs, objective_class):
+def test_dbcsac_always_trains_the_bisimulation_objective_with_its_options(kwargs):
     objective = DBCSAC("CnnPolicy", image_env(), **tiny(**kwargs)).policy.aux_objective
-    assert type(objective) is objective_class
+    assert type(objective) is BisimulationObjective
     assert objective.bisim_distance == kwargs.get("bisim_distance", "smooth_l1_per_dim")
-
-
-class VariantObjectiveDBCSAC(DBCSAC):
-    """DBCSAC that trains BisimulationVariantObjective even with DBC's options."""
-
-    def _aux_objective_spec(self) -> dict:
-        return {**super()._aux_objective_spec(), "aux_objective_class": BisimulationVariantObjective}
-
-
-@pytest.mark.parametrize("update_order", ["fused", "sequential"])
-def test_variant_objective_without_guards_trains_exactly_like_dbcs(update_order):
-    runs = []
-    for cls, objective_class in ((VariantObjectiveDBCSAC, BisimulationVariantObjective), (DBCSAC, BisimulationObjective)):
-        model = cls("CnnPolicy", image_env(), **tiny(update_order=update_order))  # seeds the global generators
-        assert type(model.policy.aux_objective) is objective_class
-        runs.append(model.learn(40).policy.state_dict())
-    assert runs[0].keys() == runs[1].keys()
-    assert all(th.equal(runs[0][key], runs[1][key]) for key in runs[0])
-
-
-class ConstantObjective(AuxiliaryObjective):
-    """A parameter of its own, a loss without gradient, and a count of update_targets() calls."""
-
-    def __init__(self, latent_dim: int, action_space) -> None:
-        super().__init__(latent_dim, action_space)
-        self.weight = nn.Parameter(th.ones(3))
-        self.target_updates = 0
-
-    def forward(self, batch) -> dict[str, th.Tensor]:
-        return {"loss": batch.z.new_zeros(())}
-
-    def update_targets(self) -> None:
-        self.target_updates += 1
-
-
-class ConstantObjectiveDBCSAC(DBCSAC):
-    def _aux_objective_spec(self) -> dict:
-        return {"aux_objective_class": ConstantObjective, "aux_objective_kwargs": {}}
-
-
-@pytest.mark.parametrize("update_order", ["fused", "sequential"])
-def test_dbcsac_skips_the_auxiliary_step_of_a_loss_without_gradient_and_updates_objective_targets(update_order):
-    model = ConstantObjectiveDBCSAC("CnnPolicy", image_env(), **tiny(update_order=update_order, target_update_interval=2))
-    objective = model.policy.aux_objective
-    model.learn(20)  # random steps only
-    encoder = snapshot(model.policy.encoder)
-    model.train(gradient_steps=4, batch_size=16)  # updates 0..3: targets at 0 and 2
-    assert objective.target_updates == 2
-    assert changed(encoder, model.policy.encoder) == set(encoder)  # the critic trained the encoder
-    assert model.critic.optimizer.state
-    # Neither auxiliary optimizer ever stepped (a step with zero gradients would still move Adam's state).
-    assert model.policy.encoder_optimizer.state == {} and model.policy.aux_optimizer.state == {}
-    assert th.equal(objective.weight, th.ones(3))
-
-
-def test_objectives_without_targets_inherit_a_no_op_update_targets():
-    objective = BisimulationObjective(4, spaces.Box(-1.0, 1.0, (2,), np.float32))
-    assert type(objective).update_targets is AuxiliaryObjective.update_targets
-    before = {key: value.clone() for key, value in objective.state_dict().items()}
-    objective.update_targets()
-    assert all(th.equal(before[key], value) for key, value in objective.state_dict().items())
-    assert CastroBisimObjective.update_targets is not AuxiliaryObjective.update_targets
-
-
-def test_bisim_variant_sac_is_gone_with_advice(tmp_path):
-    assert "bisimvariantsac" not in BASELINES
-    message = r"BisimVariantSAC was removed.*DBCSAC\(policy, env, bisim_distance='mico' or 'simsr'.*DBCSAC.load"
-    with pytest.raises(TypeError, match=message):
-        BisimVariantSAC("CnnPolicy", image_env(), bisim_distance="mico")
-    with pytest.raises(TypeError, match=message):
-        BisimVariantSAC.load(tmp_path / "model.zip")
+    assert objective.latent_max_norm == kwargs.get("latent_max_norm")
 
 
 def test_tensorboard_run_is_named_after_the_method(tmp_path):
@@ -303,50 +223,51 @@ def test_tensorboard_run_is_named_after_the_method(tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("algo", "kwargs", "error", "message"),
+    ("algo", "kwargs", "message"),
     [
-        (ReconstructionSAC, {"bisim_coef": 0.5}, TypeError, "ReconstructionSAC does not use bisim_coef.*reconstruction_coef"),
         (
-            EncoderSAC,
-            {"dynamics_lr": 1e-4, "encoder_betas": (0.9, 0.99)},
-            TypeError,
-            "does not use dynamics_lr, encoder_betas",
+            ReconstructionSAC,
+            {"bisim_coef": 0.5},
+            "ReconstructionSAC got unknown arguments 'bisim_coef'; accepted: .*reconstruction_coef",
         ),
-        (CastroBisimSAC, {"transition_model": "ensemble"}, TypeError, "CastroBisimSAC does not use transition_model"),
-        (DeepMDPSAC, {"bisim_distance": "l1"}, TypeError, "DeepMDPSAC does not use bisim_distance"),
-        (ReconstructionSAC, {"latent_l2_coef": -1.0}, ValueError, "latent_l2_coef must be a number >= 0, got -1.0"),
-        (ContrastiveSAC, {"temperature": 0.0}, ValueError, "temperature must be a number > 0, got 0.0"),
-        (
-            ContrastiveSAC,
-            {"contrastive_keys": "next"},
-            ValueError,
-            "Unknown contrastive_keys 'next'; accepted: target, online",
-        ),
-        (DeepMDPSAC, {"reward_input": "z"}, ValueError, "Unknown reward_input 'z'; accepted: latent_action, next_latent"),
-        (CastroBisimSAC, {"psi_hidden": 0}, ValueError, "psi_hidden must be an integer >= 1, got 0"),
-        (CastroBisimSAC, {"psi_tau": 1.5}, ValueError, r"psi_tau must be in \[0, 1\], got 1.5"),
-        (CastroBisimSAC, {"psi_pairs": "half"}, ValueError, "Unknown psi_pairs 'half'; accepted: all, permutation"),
-        # DBCSAC's bisimulation variant options configure an objective the comparison methods do not train.
-        (DeepMDPSAC, {"mico_beta": 0.1}, TypeError, "DeepMDPSAC does not use mico_beta"),
+        (CastroBisimSAC, {"transition_model": "ensemble"}, "CastroBisimSAC got unknown arguments 'transition_model'"),
+        (DeepMDPSAC, {"bisim_distance": "l1"}, "DeepMDPSAC got unknown arguments 'bisim_distance'"),
         (
             EncoderSAC,
             {"latent_max_norm": 5.0, "intrinsic_reward_coef": 0.1},
-            TypeError,
-            "EncoderSAC does not use intrinsic_reward_coef, latent_max_norm",
+            "EncoderSAC got unknown arguments 'intrinsic_reward_coef', 'latent_max_norm'",
         ),
+        (ContrastiveSAC, {"contrastive_key": "online"}, r"'contrastive_key' \(did you mean 'contrastive_keys'\?\)"),
         (
-            ContrastiveSAC,
-            {"bisim_distance": "mico", "simsr_reward_scale": 1.0},
-            TypeError,
-            "ContrastiveSAC does not use bisim_distance, simsr_reward_scale",
+            EncoderSAC,
+            {"dynamics_lr": 1e-4, "encoder_betas": (0.9, 0.99)},
+            r"EncoderSAC trains no auxiliary objective \(NoAuxiliaryObjective\), so encoder_betas, dynamics_lr would",
         ),
-        (DBCSAC, {"bisim_distance": "cosine"}, ValueError, "accepted: l1, smooth_l1_per_dim, mico, simsr"),
-        (DBCSAC, {"bisim_distance": "mico", "latent_max_norm": -1}, ValueError, "latent_max_norm must be None"),
+        (EncoderSAC, {"objective": "reconstruction"}, "EncoderSAC trains NoAuxiliaryObjective.*remove objective"),
     ],
 )
-def test_bad_arguments_fail_before_any_network_is_built(monkeypatch, algo, kwargs, error, message):
-    monkeypatch.setattr(DBCSAC, "_setup_model", lambda self: pytest.fail("_setup_model ran"))
-    with pytest.raises(error, match=message):
+def test_arguments_of_another_method_fail_before_any_network_is_built(monkeypatch, algo, kwargs, message):
+    monkeypatch.setattr(ObjectiveSAC, "_setup_model", lambda self: pytest.fail("_setup_model ran"))
+    with pytest.raises(TypeError, match=message):
+        algo("CnnPolicy", image_env(), **tiny(**kwargs))
+
+
+@pytest.mark.parametrize(
+    ("algo", "kwargs", "message"),
+    [
+        (ReconstructionSAC, {"latent_l2_coef": -1.0}, "latent_l2_coef must be a number >= 0, got -1.0"),
+        (ContrastiveSAC, {"temperature": 0.0}, "temperature must be a number > 0, got 0.0"),
+        (ContrastiveSAC, {"contrastive_keys": "next"}, "Unknown contrastive_keys 'next'; accepted: target, online"),
+        (DeepMDPSAC, {"reward_input": "z"}, "Unknown reward_input 'z'; accepted: latent_action, next_latent"),
+        (CastroBisimSAC, {"psi_hidden": 0}, "psi_hidden must be an integer >= 1, got 0"),
+        (CastroBisimSAC, {"psi_tau": 1.5}, r"psi_tau must be a number in \[0, 1\], got 1.5"),
+        (CastroBisimSAC, {"psi_pairs": "half"}, "Unknown psi_pairs 'half'; accepted: all, permutation"),
+        (DBCSAC, {"bisim_distance": "cosine"}, "accepted: smooth_l1_per_dim, l1, mico, simsr"),
+        (DBCSAC, {"bisim_distance": "mico", "latent_max_norm": -1}, "latent_max_norm must be a number > 0"),
+    ],
+)
+def test_bad_objective_arguments_are_named_by_the_objective(algo, kwargs, message):
+    with pytest.raises(ValueError, match=message):
         algo("CnnPolicy", image_env(), **tiny(**kwargs))
 
 

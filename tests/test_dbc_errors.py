@@ -98,7 +98,7 @@ def test_unknown_policy_alias():
         ({"ent_coef_betas": (0.5,)}, r"ent_coef_betas must be two numbers in \[0, 1\)"),
         (
             {"policy_kwargs": {"aux_objective_kwargs": {}}},
-            r"DBCSAC trains BisimulationObjective, configured by its own arguments; remove policy_kwargs\['aux_objective_kwargs'\]",
+            r"DBCSAC trains BisimulationObjective, .* remove policy_kwargs\['aux_objective_kwargs'\]",
         ),
         (
             {"objective": "reconstruction"},

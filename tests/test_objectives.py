@@ -116,7 +116,7 @@ def test_info_nce_hand_values():
 def test_contrastive_objective_keys_and_gradient_routing():
     data = latent_batch(6, 3)
     for keys, key_tensor in (("target", data.target_next_z), ("online", data.next_z)):
-        objective = ContrastiveObjective(3, ACTIONS, contrastive_coef=2.0, temperature=0.5, keys=keys)
+        objective = ContrastiveObjective(3, ACTIONS, contrastive_coef=2.0, temperature=0.5, contrastive_keys=keys)
         out = objective(data)
         predictions = objective.predictor(th.cat([data.z, data.actions], dim=1))
         expected, accuracy = info_nce_loss(predictions, key_tensor, 0.5)
@@ -125,8 +125,8 @@ def test_contrastive_objective_keys_and_gradient_routing():
         assert out["contrastive_accuracy"].item() == accuracy.item()
     z_grad = th.autograd.grad(out["loss"], data.z)[0]
     assert z_grad.abs().sum() > 0
-    with pytest.raises(ValueError, match="Unknown keys 'next'; accepted: target, online"):
-        ContrastiveObjective(3, ACTIONS, keys="next")
+    with pytest.raises(ValueError, match="Unknown contrastive_keys 'next'; accepted: target, online"):
+        ContrastiveObjective(3, ACTIONS, contrastive_keys="next")
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -192,7 +192,7 @@ def test_castro_objective_all_pairs_hand_value():
 
 
 def test_castro_objective_permutation_pairs_and_encoder_gradient():
-    objective = CastroBisimObjective(3, ACTIONS, discount=0.9, pairs="permutation", psi_coef=0.5)
+    objective = CastroBisimObjective(3, ACTIONS, discount=0.9, psi_pairs="permutation", psi_coef=0.5)
     data = latent_batch(6, 3)
     th.manual_seed(7)
     out = objective(data)
@@ -220,5 +220,5 @@ def test_castro_target_network_polyak():
     assert objective.psi_target.out.bias.item() == pytest.approx(1.0)  # 0.75 * 0 + 0.25 * 4
     with pytest.raises(ValueError, match=r"psi_tau must be a number in \[0, 1\], got 2.0"):
         CastroBisimObjective(2, ACTIONS, psi_tau=2.0)
-    with pytest.raises(ValueError, match="Unknown pairs 'some'; accepted: all, permutation"):
-        CastroBisimObjective(2, ACTIONS, pairs="some")
+    with pytest.raises(ValueError, match="Unknown psi_pairs 'some'; accepted: all, permutation"):
+        CastroBisimObjective(2, ACTIONS, psi_pairs="some")

@@ -50,5 +50,9 @@ class CastroBisimSAC(ObjectiveSAC):
 
     def _objective_kwargs(self) -> dict[str, Any]:
         return dict(
-            discount=self.gamma, hidden_dim=self.psi_hidden, psi_tau=self.psi_tau, pairs=self.psi_pairs, psi_coef=self.psi_coef
+            discount=self.gamma,
+            psi_hidden=self.psi_hidden,
+            psi_tau=self.psi_tau,
+            psi_pairs=self.psi_pairs,
+            psi_coef=self.psi_coef,
         )

@@ -43,4 +43,6 @@ class ContrastiveSAC(ObjectiveSAC):
         super().__init__(policy, env, *args, **kwargs)
 
     def _objective_kwargs(self) -> dict[str, Any]:
-        return dict(contrastive_coef=self.contrastive_coef, temperature=self.temperature, keys=self.contrastive_keys)
+        return dict(
+            contrastive_coef=self.contrastive_coef, temperature=self.temperature, contrastive_keys=self.contrastive_keys
+        )

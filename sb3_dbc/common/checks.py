@@ -91,7 +91,10 @@ def close_match_hint(value: Any, accepted: Iterable[Any]) -> str:
     """``" (did you mean 'x'?)"`` for a string close to one of ``accepted``, else ``""``."""
     if not isinstance(value, str):
         return ""
-    matches = difflib.get_close_matches(value, [str(a) for a in accepted], n=1)
+    names = [str(a) for a in accepted]
+    matches = difflib.get_close_matches(value, names, n=1)
+    if not matches and len(value) >= 3:  # an abbreviation: "bisim" for "bisimulation"
+        matches = [name for name in names if name.startswith(value)][:1]
     return f" (did you mean {matches[0]!r}?)" if matches else ""
 
 

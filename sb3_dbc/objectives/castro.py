@@ -15,11 +15,11 @@ from gymnasium import spaces
 from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
-from sb3_dbc.common.checks import check_choice, check_number
+from sb3_dbc.common.checks import check_choice, check_int, check_number
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
 from sb3_dbc.objectives.networks import PairDistanceNetwork
 
-#: Accepted values of ``pairs`` in :class:`CastroBisimObjective`.
+#: Accepted values of ``psi_pairs`` in :class:`CastroBisimObjective`.
 CASTRO_PAIRS = ("all", "permutation")
 
 
@@ -48,7 +48,7 @@ class CastroBisimObjective(AuxiliaryObjective):
     the module docstring; its gradient trains both ``psi`` and the encoder ``phi`` (as in the DBC paper's
     ``J(phi, psi)``; in Castro's Atari experiments the representation came from a fixed DQN instead).
 
-    - Pairs: every ordered pair of the batch (``pairs="all"``, Castro's choice, B^2 pairs) or each sample with a
+    - Pairs: every ordered pair of the batch (``psi_pairs="all"``, Castro's choice, B^2 pairs) or each sample with a
       random permutation of the batch (``"permutation"``, DBC's pairing, B pairs). Pairs of a sample with itself get
       the target 0.
     - Next states: the replay's next observations through the target encoder (``target_next_z``), the
@@ -65,9 +65,9 @@ class CastroBisimObjective(AuxiliaryObjective):
     :param action_space: the (Box) action space (unused by the loss)
     :param observation_space: the observation space (unused)
     :param discount: the bisimulation discount (the algorithm passes ``gamma``)
-    :param hidden_dim: hidden width of ``psi``
+    :param psi_hidden: hidden width of ``psi``
     :param psi_tau: Polyak rate of ``psi_target``
-    :param pairs: ``"all"`` or ``"permutation"``
+    :param psi_pairs: ``"all"`` or ``"permutation"``
     :param psi_coef: weight of the loss
     """
 
@@ -79,17 +79,18 @@ class CastroBisimObjective(AuxiliaryObjective):
         action_space: spaces.Box,
         observation_space: spaces.Space | None = None,
         discount: float = 0.99,
-        hidden_dim: int = 729,
+        psi_hidden: int = 729,
         psi_tau: float = 0.05,
-        pairs: str = "all",
+        psi_pairs: str = "all",
         psi_coef: float = 1.0,
     ) -> None:
         super().__init__(latent_dim, action_space, observation_space)
         self.discount = check_number("discount", discount, 0, 1)
         self.psi_tau = check_number("psi_tau", psi_tau, 0, 1)
-        self.pairs = check_choice("pairs", pairs, CASTRO_PAIRS)
+        self.psi_pairs = check_choice("psi_pairs", psi_pairs, CASTRO_PAIRS)
+        check_int("psi_hidden", psi_hidden, 1)
         self.psi_coef = check_number("psi_coef", psi_coef, 0)
-        self.psi = PairDistanceNetwork(latent_dim, hidden_dim)
+        self.psi = PairDistanceNetwork(latent_dim, psi_hidden)
         # A frozen copy: no gradient, so the optimizer of this objective never changes it.
         self.psi_target = copy.deepcopy(self.psi).requires_grad_(False)
 
@@ -98,12 +99,12 @@ class CastroBisimObjective(AuxiliaryObjective):
         rewards = batch.rewards.reshape(-1)
         batch_size = z.shape[0]
         with th.no_grad():
-            if self.pairs == "all":
+            if self.psi_pairs == "all":
                 next_distance = self.psi_target.pairwise(target_next_z).reshape(-1)  # (B^2,), row-major [i, j]
             else:
                 perm = th.randperm(batch_size, device=z.device)
                 next_distance = self.psi_target(target_next_z, target_next_z[perm])
-        if self.pairs == "all":
+        if self.psi_pairs == "all":
             distance = self.psi.pairwise(z).reshape(-1)
             index = th.arange(batch_size, device=z.device)
             i, j = index.repeat_interleave(batch_size), index.repeat(batch_size)

@@ -8,7 +8,7 @@ from torch.nn import functional as F
 from sb3_dbc.common.checks import check_choice, check_int, check_number
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
 
-#: Accepted values of ``keys`` in :class:`ContrastiveObjective`.
+#: Accepted values of ``contrastive_keys`` in :class:`ContrastiveObjective`.
 CONTRASTIVE_KEYS = ("target", "online")
 
 
@@ -45,7 +45,7 @@ class ContrastiveObjective(AuxiliaryObjective):
 
         loss = contrastive_coef * InfoNCE(W(z_i, a_i), k_j),   k = next latents (detached)
 
-    The keys are the target encoder's next latents (``keys="target"``, a slowly moving target as in CURL/MoCo) or
+    The keys are the target encoder's next latents (``contrastive_keys="target"``, a slowly moving target as in CURL/MoCo) or
     the online encoder's (``"online"``); both are detached, so the encoder learns through ``z`` only. The
     predictor is ``Linear(Z + A, hidden) -> LayerNorm -> ReLU -> Linear(hidden, Z)`` (the shape of DBC's transition
     model, without the variance head). Episode ends are ignored: the next observation of a transition is always an
@@ -59,7 +59,7 @@ class ContrastiveObjective(AuxiliaryObjective):
     :param observation_space: the observation space (unused)
     :param contrastive_coef: weight of the InfoNCE loss
     :param temperature: divides the scores
-    :param keys: ``"target"`` or ``"online"`` next latents as keys
+    :param contrastive_keys: ``"target"`` or ``"online"`` next latents as keys
     :param hidden_dim: hidden width of the predictor
     """
 
@@ -72,13 +72,13 @@ class ContrastiveObjective(AuxiliaryObjective):
         observation_space: spaces.Space | None = None,
         contrastive_coef: float = 1.0,
         temperature: float = 1.0,
-        keys: str = "target",
+        contrastive_keys: str = "target",
         hidden_dim: int = 512,
     ) -> None:
         super().__init__(latent_dim, action_space, observation_space)
         self.contrastive_coef = check_number("contrastive_coef", contrastive_coef, 0)
         self.temperature = check_number("temperature", temperature, 0, low_open=True)
-        self.keys = check_choice("keys", keys, CONTRASTIVE_KEYS)
+        self.contrastive_keys = check_choice("contrastive_keys", contrastive_keys, CONTRASTIVE_KEYS)
         check_int("hidden_dim", hidden_dim, 1)
         self.predictor = nn.Sequential(
             nn.Linear(latent_dim + self.action_dim, hidden_dim),
@@ -89,7 +89,7 @@ class ContrastiveObjective(AuxiliaryObjective):
 
     def forward(self, batch: LatentBatch) -> dict[str, th.Tensor]:
         predictions = self.predictor(th.cat([batch.z, batch.actions], dim=1))
-        keys = batch.target_next_z if self.keys == "target" else batch.next_z
+        keys = batch.target_next_z if self.contrastive_keys == "target" else batch.next_z
         loss, accuracy = info_nce_loss(predictions, keys.detach(), self.temperature)
         return {
             "loss": self.contrastive_coef * loss,

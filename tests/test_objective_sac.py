@@ -1,0 +1,182 @@
+"""ObjectiveSAC, the scaffold of every method: choosing the objective (name, class, import path, policy_kwargs),
+its equivalence with the named methods, the hooks it gives objectives (a loss without gradient skips the auxiliary
+step, ``update_targets``), argument errors, and save/load with a user's objective."""
+
+import numpy as np
+import pytest
+import torch as th
+from dbc_fakes import TinyImageEnv, single_thread  # noqa: F401  (single_thread is a fixture)
+from gymnasium import spaces
+from torch import nn
+
+from sb3_dbc import DBCSAC, CastroBisimSAC, ObjectiveSAC, ReconstructionSAC
+from sb3_dbc.objective_sac import resolve_objective
+from sb3_dbc.objectives import (
+    OBJECTIVES,
+    AuxiliaryObjective,
+    BisimulationObjective,
+    CastroBisimObjective,
+    LatentBatch,
+    ReconstructionObjective,
+)
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+
+def tiny(**overrides) -> dict:
+    kwargs = dict(
+        buffer_size=200,
+        learning_starts=20,
+        batch_size=16,
+        policy_kwargs=dict(net_arch=[32, 32], features_extractor_kwargs=dict(features_dim=8)),
+        seed=0,
+    )
+    kwargs.update(overrides)
+    return kwargs
+
+
+def image_env() -> TinyImageEnv:
+    return TinyImageEnv(size=32)
+
+
+class ConstantObjective(AuxiliaryObjective):
+    """A parameter of its own, a loss without gradient, and a count of update_targets() calls."""
+
+    def __init__(self, latent_dim: int, action_space, observation_space=None, scale: float = 1.0) -> None:
+        super().__init__(latent_dim, action_space, observation_space)
+        self.weight = nn.Parameter(th.ones(3) * scale)
+        self.target_updates = 0
+
+    def forward(self, batch: LatentBatch) -> dict[str, th.Tensor]:
+        return {"loss": batch.z.new_zeros(())}
+
+    def update_targets(self) -> None:
+        self.target_updates += 1
+
+
+def snapshot(module: nn.Module) -> dict[str, th.Tensor]:
+    return {name: p.detach().clone() for name, p in module.named_parameters()}
+
+
+def states_equal(a: dict[str, th.Tensor], b: dict[str, th.Tensor]) -> bool:
+    return a.keys() == b.keys() and all(th.equal(a[key], b[key]) for key in a)
+
+
+def test_the_objective_by_name_class_path_or_policy_kwargs():
+    assert resolve_objective("castro") is CastroBisimObjective
+    assert resolve_objective(CastroBisimObjective) is CastroBisimObjective
+    assert resolve_objective("sb3_dbc.objectives:ReconstructionObjective") is ReconstructionObjective
+    assert set(OBJECTIVES) == {"none", "bisimulation", "reconstruction", "contrastive", "deepmdp", "castro"}
+    for spec in (
+        dict(objective="castro", objective_kwargs={"psi_hidden": 16}),
+        dict(objective=CastroBisimObjective, objective_kwargs={"psi_hidden": 16}),
+        dict(
+            policy_kwargs=dict(
+                net_arch=[32, 32],
+                features_extractor_kwargs=dict(features_dim=8),
+                aux_objective_class=CastroBisimObjective,
+                aux_objective_kwargs={"psi_hidden": 16},
+            )
+        ),
+    ):
+        model = ObjectiveSAC("CnnPolicy", image_env(), **tiny(**spec))
+        assert type(model.policy.aux_objective) is CastroBisimObjective
+        assert model.policy.aux_objective.psi.hidden.out_features == 16
+        assert "aux_objective_class" not in model.policy_kwargs  # the objective is an argument of the model
+
+
+@pytest.mark.parametrize(
+    ("named", "objective", "objective_kwargs"),
+    [
+        (dict(cls=ReconstructionSAC, latent_l2_coef=1e-3), "reconstruction", {"latent_l2_coef": 1e-3}),
+        (dict(cls=CastroBisimSAC, psi_hidden=16, gamma=0.9), "castro", {"psi_hidden": 16}),
+        (dict(cls=DBCSAC, bisim_distance="l1", gamma=0.95), "bisimulation", {"bisim_distance": "l1"}),
+    ],
+)
+def test_objective_sac_trains_exactly_like_the_named_method(named, objective, objective_kwargs):
+    named = dict(named)
+    cls = named.pop("cls")
+    gamma = named.get("gamma", 0.99)
+    reference = cls("CnnPolicy", image_env(), **tiny(**named)).learn(50)
+    generic = ObjectiveSAC(
+        "CnnPolicy", image_env(), **tiny(objective=objective, objective_kwargs=objective_kwargs, gamma=gamma)
+    ).learn(50)
+    # gamma reaches an objective's discount unless objective_kwargs sets it
+    assert getattr(generic.policy.aux_objective, "discount", gamma) == gamma
+    assert states_equal(reference.policy.state_dict(), generic.policy.state_dict())
+
+
+@pytest.mark.parametrize("update_order", ["fused", "sequential"])
+def test_a_loss_without_gradient_skips_the_auxiliary_step_and_objective_targets_update(update_order):
+    model = ObjectiveSAC(
+        "CnnPolicy", image_env(), **tiny(objective=ConstantObjective, update_order=update_order, target_update_interval=2)
+    )
+    objective = model.policy.aux_objective
+    model.learn(20)  # random steps only
+    encoder = snapshot(model.policy.encoder)
+    model.train(gradient_steps=4, batch_size=16)  # updates 0..3: targets at 0 and 2
+    assert objective.target_updates == 2
+    assert {name for name, p in model.policy.encoder.named_parameters() if not th.equal(encoder[name], p)} == set(encoder)
+    assert model.critic.optimizer.state
+    # Neither auxiliary optimizer ever stepped (a step with zero gradients would still move Adam's state).
+    assert model.policy.encoder_optimizer.state == {} and model.policy.aux_optimizer.state == {}
+    assert th.equal(objective.weight, th.ones(3))
+
+
+def test_objectives_without_targets_inherit_a_no_op_update_targets():
+    objective = BisimulationObjective(4, spaces.Box(-1.0, 1.0, (2,), np.float32))
+    assert type(objective).update_targets is AuxiliaryObjective.update_targets
+    before = {key: value.clone() for key, value in objective.state_dict().items()}
+    objective.update_targets()
+    assert all(th.equal(before[key], value) for key, value in objective.state_dict().items())
+    assert CastroBisimObjective.update_targets is not AuxiliaryObjective.update_targets
+
+
+def test_save_and_load_with_a_users_objective(tmp_path):
+    model = ObjectiveSAC("CnnPolicy", image_env(), **tiny(objective=ConstantObjective, objective_kwargs={"scale": 2.0}))
+    model.learn(30)
+    model.save(tmp_path / "model.zip")
+    loaded = ObjectiveSAC.load(tmp_path / "model.zip", env=image_env())
+    assert loaded.objective is ConstantObjective and loaded.objective_kwargs == {"scale": 2.0}
+    assert th.equal(loaded.policy.aux_objective.weight, 2.0 * th.ones(3))
+    assert states_equal(model.policy.state_dict(), loaded.policy.state_dict())
+    loaded.learn(10, reset_num_timesteps=False)
+    assert loaded._n_updates == model._n_updates + 10
+
+
+def test_tensorboard_name_is_the_class(tmp_path):
+    pytest.importorskip("tensorboard", reason="tensorboard is not installed")
+    ObjectiveSAC("CnnPolicy", image_env(), tensorboard_log=str(tmp_path), **tiny(objective="none")).learn(25)
+    assert list((tmp_path / "ObjectiveSAC_1").glob("events.out.tfevents.*"))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "error", "message"),
+    [
+        ({}, ValueError, "ObjectiveSAC needs an objective: objective=<one of none, bisimulation"),
+        ({"objective": "bisim"}, ValueError, r"Unknown objective 'bisim' \(did you mean 'bisimulation'\?\); accepted: none"),
+        ({"objective": "no_such_module:Thing"}, ValueError, "objective 'no_such_module:Thing' cannot be imported"),
+        ({"objective": nn.Linear}, ValueError, "objective must be one of none, .*AuxiliaryObjective subclass, got"),
+        (
+            {"objective": "castro", "objective_kwargs": {"psi_hiden": 3}},
+            ValueError,
+            r"Unknown objective_kwargs of CastroBisimObjective \['psi_hiden'\] \(did you mean 'psi_hidden'\?\)",
+        ),
+        (
+            {"objective": "castro", "policy_kwargs": {"aux_objective_class": CastroBisimObjective}},
+            ValueError,
+            "Give the objective either as objective/objective_kwargs or in policy_kwargs, not both",
+        ),
+        ({"objective": "bisimulation", "batch_size": 1}, ValueError, "batch_size must be an integer >= 2"),
+        ({"objective": "none", "encoder_lr": 1e-4}, TypeError, "trains no auxiliary objective"),
+        ({"objective": "none", "bisim_coef": 1.0}, TypeError, "ObjectiveSAC got unknown arguments 'bisim_coef'"),
+    ],
+)
+def test_bad_objective_choices(kwargs, error, message):
+    with pytest.raises(error, match=message):
+        ObjectiveSAC("CnnPolicy", image_env(), **tiny(**kwargs))
+
+
+def test_optimizer_kwargs_none_is_sb3s_default():
+    model = ObjectiveSAC("CnnPolicy", image_env(), **tiny(objective="none", policy_kwargs=dict(optimizer_kwargs=None)))
+    assert model.policy.optimizer_kwargs == {}
