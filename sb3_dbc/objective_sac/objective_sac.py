@@ -5,13 +5,11 @@ The scaffold every method of this package is built on (:class:`~sb3_dbc.DBCSAC` 
 :class:`~sb3_dbc.objectives.AuxiliaryObjective`, by name or class, with its keyword arguments.
 """
 
-import importlib
 import inspect
 from collections import defaultdict
 from typing import Any, ClassVar, TypeVar
 
 import torch as th
-from gymnasium import spaces
 from stable_baselines3 import SAC
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
@@ -22,55 +20,11 @@ from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_
 from torch.nn import functional as F
 
 from sb3_dbc.buffers import FrameStackReplayBuffer, frame_stack_from_env
-from sb3_dbc.common.checks import check_choice, check_int, check_keys, check_number, close_match_hint
+from sb3_dbc.objective_sac.arguments import OBJECTIVES, check_arguments, choose_objective, refuse_unknown_arguments
 from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy
-from sb3_dbc.objectives import OBJECTIVES, AuxiliaryObjective, LatentBatch
+from sb3_dbc.objectives import AuxiliaryObjective, LatentBatch
 
 SelfObjectiveSAC = TypeVar("SelfObjectiveSAC", bound="ObjectiveSAC")
-
-#: Accepted values of ``update_order``.
-UPDATE_ORDERS = ("fused", "sequential")
-#: The optimizer groups, each with its own learning rate (``<group>_lr``) and Adam betas (``<group>_betas``).
-OPTIMIZER_GROUPS = ("actor", "critic", "encoder", "dynamics", "ent_coef")
-#: Arguments of the encoder's auxiliary optimizer and the objective's optimizer: refused for an objective that
-#: trains nothing (``trains_encoder = False``), whose optimizers would never step.
-AUX_OPTIMIZER_ARGUMENTS = ("encoder_lr", "encoder_betas", "dynamics_lr", "dynamics_betas", "dynamics_weight_decay")
-#: The objective arguments the policy passes itself.
-_POLICY_SUPPLIED = ("self", "latent_dim", "action_space", "observation_space")
-
-
-def resolve_objective(objective: str | type[AuxiliaryObjective]) -> type[AuxiliaryObjective]:
-    """The objective class named by ``objective``: a key of :data:`~sb3_dbc.objectives.OBJECTIVES`, an import path
-    ``"package.module:ClassName"`` (for YAML files), or an :class:`~sb3_dbc.objectives.AuxiliaryObjective` subclass."""
-    if isinstance(objective, str) and ":" in objective:
-        module_name, _, class_name = objective.partition(":")
-        try:
-            objective = getattr(importlib.import_module(module_name), class_name)
-        except (ImportError, AttributeError) as error:
-            raise ValueError(f"objective {objective!r} cannot be imported ({error})") from error
-    elif isinstance(objective, str):
-        objective = OBJECTIVES[check_choice("objective", objective, OBJECTIVES)]
-    if not (isinstance(objective, type) and issubclass(objective, AuxiliaryObjective)):
-        raise ValueError(
-            f"objective must be one of {', '.join(OBJECTIVES)}, 'module:Class' or an AuxiliaryObjective subclass, "
-            f"got {objective!r}"
-        )
-    return objective
-
-
-def _check_ent_coef(ent_coef: Any) -> None:
-    accepted = f"ent_coef must be a number >= 0, 'auto' or 'auto_<initial value > 0>', got {ent_coef!r}"
-    if isinstance(ent_coef, str):
-        if ent_coef == "auto":
-            return
-        try:
-            initial = float(ent_coef.split("_", 1)[1]) if ent_coef.startswith("auto_") else None
-        except ValueError:
-            initial = None
-        if initial is None or not initial > 0:
-            raise ValueError(accepted)
-    elif isinstance(ent_coef, bool) or not isinstance(ent_coef, (int, float)) or not ent_coef >= 0:
-        raise ValueError(accepted)
 
 
 class ObjectiveSAC(SAC):
@@ -208,9 +162,9 @@ class ObjectiveSAC(SAC):
         **unknown: Any,
     ):
         if unknown:
-            self._refuse_unknown_arguments(unknown)
+            refuse_unknown_arguments(type(self), unknown)
         policy_kwargs = dict(policy_kwargs or {})
-        self.objective, self.objective_kwargs = self._choose_objective(objective, objective_kwargs, policy_kwargs)
+        self.objective, self.objective_kwargs = choose_objective(type(self), objective, objective_kwargs, policy_kwargs)
         self.encoder_tau = encoder_tau
         self.actor_update_freq = actor_update_freq
         self.actor_lr, self.critic_lr, self.encoder_lr, self.dynamics_lr = actor_lr, critic_lr, encoder_lr, dynamics_lr
@@ -219,7 +173,8 @@ class ObjectiveSAC(SAC):
         self.dynamics_betas, self.ent_coef_betas = dynamics_betas, ent_coef_betas
         self.dynamics_weight_decay = dynamics_weight_decay
         self.update_order = update_order
-        self._check_arguments(env, batch_size, tau, gamma, learning_rate, target_update_interval, policy_kwargs, ent_coef)
+        scaffold = dict(batch_size=batch_size, tau=tau, gamma=gamma, learning_rate=learning_rate, ent_coef=ent_coef)
+        check_arguments(self, env, target_update_interval, policy_kwargs, ObjectiveSAC.__init__, **scaffold)
         super().__init__(
             policy,
             env,
@@ -257,105 +212,9 @@ class ObjectiveSAC(SAC):
     # Construction
     # ------------------------------------------------------------------------------------------------------------
 
-    def _choose_objective(
-        self, objective: Any, objective_kwargs: dict[str, Any] | None, policy_kwargs: dict[str, Any]
-    ) -> tuple[type[AuxiliaryObjective] | None, dict[str, Any]]:
-        """The objective class and its user-given arguments; takes the ``aux_objective_*`` entries out of
-        ``policy_kwargs`` (the policy receives them from :meth:`_setup_model`)."""
-        in_policy_kwargs = {
-            key: policy_kwargs.pop(key) for key in ("aux_objective_class", "aux_objective_kwargs") if key in policy_kwargs
-        }
-        fixed = type(self).objective_class
-        if fixed is not None:
-            given = [
-                name for name, value in (("objective", objective), ("objective_kwargs", objective_kwargs)) if value is not None
-            ]
-            given += [f"policy_kwargs[{key!r}]" for key in in_policy_kwargs]
-            if given:
-                raise TypeError(
-                    f"{type(self).__name__} trains {fixed.__name__}, configured by its own arguments; remove "
-                    f"{', '.join(given)} (ObjectiveSAC takes any objective)"
-                )
-            return fixed, {}
-        if in_policy_kwargs:
-            if objective is not None or objective_kwargs is not None:
-                raise ValueError("Give the objective either as objective/objective_kwargs or in policy_kwargs, not both")
-            objective = in_policy_kwargs.get("aux_objective_class")
-            objective_kwargs = in_policy_kwargs.get("aux_objective_kwargs")
-        if objective is None:
-            return None, {}  # only valid for a model that load() fills in (checked in _setup_model)
-        objective = resolve_objective(objective)
-        objective_kwargs = dict(objective_kwargs or {})
-        accepted = [name for name in inspect.signature(objective.__init__).parameters if name not in _POLICY_SUPPLIED]
-        check_keys(f"objective_kwargs of {objective.__name__}", objective_kwargs, accepted)
-        return objective, objective_kwargs
-
-    def _refuse_unknown_arguments(self, unknown: dict[str, Any]) -> None:
-        accepted = {
-            name
-            for cls in type(self).__mro__
-            if "__init__" in vars(cls) and issubclass(cls, ObjectiveSAC)
-            for name, parameter in inspect.signature(cls.__init__).parameters.items()
-            if parameter.kind in (parameter.KEYWORD_ONLY, parameter.POSITIONAL_OR_KEYWORD)
-            and name not in ("self", "_init_setup_model")
-        }
-        names = ", ".join(f"{name!r}{close_match_hint(name, accepted)}" for name in sorted(unknown))
-        raise TypeError(f"{type(self).__name__} got unknown arguments {names}; accepted: {', '.join(sorted(accepted))}")
-
     def _objective_kwargs(self) -> dict[str, Any]:
         """The objective's keyword arguments (a subclass builds them from its own arguments)."""
         return dict(self.objective_kwargs)
-
-    def _check_arguments(
-        self,
-        env: Any,
-        batch_size: Any,
-        tau: float,
-        gamma: float,
-        learning_rate: Any,
-        target_update_interval: Any,
-        policy_kwargs: dict[str, Any],
-        ent_coef: Any,
-    ) -> None:
-        """Reject bad input at construction (before any network or buffer is built), naming the value and what is
-        accepted. The objective's own arguments are checked by the objective."""
-        name = type(self).__name__
-        observation_space = getattr(env, "observation_space", None)
-        if observation_space is not None and not isinstance(observation_space, spaces.Box):
-            raise ValueError(f"{name} needs a Box observation space (an image or a vector), got {observation_space}")
-        action_space = getattr(env, "action_space", None)
-        if action_space is not None and not isinstance(action_space, spaces.Box):
-            raise ValueError(f"{name} needs a continuous (Box) action space, got {action_space}")
-        min_batch_size = 1 if self.objective is None else self.objective.min_batch_size
-        check_int(
-            "batch_size", batch_size, min_batch_size, why=" (the objective compares pairs)" if min_batch_size > 1 else ""
-        )
-        check_int("actor_update_freq", self.actor_update_freq, 1)
-        check_int("target_update_interval", target_update_interval, 1)
-        for arg, value in (("tau", tau), ("encoder_tau", self.encoder_tau), ("gamma", gamma)):
-            check_number(arg, value, 0, 1)
-        check_number("dynamics_weight_decay", self.dynamics_weight_decay, 0)
-        _check_ent_coef(ent_coef)
-        check_choice("update_order", self.update_order, UPDATE_ORDERS)
-        lrs = {"learning_rate": learning_rate, "ent_coef_lr": self.ent_coef_lr}
-        lrs.update({f"{group}_lr": getattr(self, f"{group}_lr") for group in ("actor", "critic", "encoder", "dynamics")})
-        for arg, value in lrs.items():
-            if isinstance(value, (int, float)) and not value > 0:
-                raise ValueError(f"{arg} must be > 0 (or a schedule), got {value}")
-        for group in OPTIMIZER_GROUPS:
-            betas = getattr(self, f"{group}_betas")
-            if len(betas) != 2 or not all(0.0 <= b < 1.0 for b in betas):
-                raise ValueError(f"{group}_betas must be two numbers in [0, 1), got {betas}")
-        if self.objective is not None and not self.objective.trains_encoder:
-            defaults = inspect.signature(ObjectiveSAC.__init__).parameters
-            unused = [arg for arg in AUX_OPTIMIZER_ARGUMENTS if getattr(self, arg) != defaults[arg].default]
-            if unused:
-                raise TypeError(
-                    f"{name} trains no auxiliary objective ({self.objective.__name__}), so {', '.join(unused)} "
-                    "would configure optimizers that never step; remove them"
-                )
-        if "betas" in (policy_kwargs.get("optimizer_kwargs") or {}):
-            raise ValueError("Set Adam betas per network (actor_betas, critic_betas, ...), not in optimizer_kwargs")
 
     def _setup_model(self) -> None:
         if self.objective is None:

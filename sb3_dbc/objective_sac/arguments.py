@@ -1,0 +1,156 @@
+"""What ObjectiveSAC does with its arguments at construction: choose the objective, refuse unknown or contradictory
+arguments, and check the scaffold's own values (the objective checks its own). Each function names the bad value
+and what is accepted, before any buffer or network is built."""
+
+import importlib
+import inspect
+from typing import Any
+
+from gymnasium import spaces
+
+from sb3_dbc.common.checks import check_choice, check_int, check_keys, check_number, close_match_hint
+from sb3_dbc.objectives import OBJECTIVES, AuxiliaryObjective
+
+#: Accepted values of ``update_order``.
+UPDATE_ORDERS = ("fused", "sequential")
+#: The optimizer groups, each with its own learning rate (``<group>_lr``) and Adam betas (``<group>_betas``).
+OPTIMIZER_GROUPS = ("actor", "critic", "encoder", "dynamics", "ent_coef")
+#: Arguments of the encoder's auxiliary optimizer and the objective's optimizer: refused for an objective that
+#: trains nothing (``trains_encoder = False``), whose optimizers would never step.
+AUX_OPTIMIZER_ARGUMENTS = ("encoder_lr", "encoder_betas", "dynamics_lr", "dynamics_betas", "dynamics_weight_decay")
+#: The objective arguments the policy passes itself.
+_POLICY_SUPPLIED = ("self", "latent_dim", "action_space", "observation_space")
+
+
+def resolve_objective(objective: str | type[AuxiliaryObjective]) -> type[AuxiliaryObjective]:
+    """The objective class named by ``objective``: a key of :data:`~sb3_dbc.objectives.OBJECTIVES`, an import path
+    ``"package.module:ClassName"`` (for YAML files), or an :class:`~sb3_dbc.objectives.AuxiliaryObjective` subclass."""
+    if isinstance(objective, str) and ":" in objective:
+        module_name, _, class_name = objective.partition(":")
+        try:
+            objective = getattr(importlib.import_module(module_name), class_name)
+        except (ImportError, AttributeError) as error:
+            raise ValueError(f"objective {objective!r} cannot be imported ({error})") from error
+    elif isinstance(objective, str):
+        objective = OBJECTIVES[check_choice("objective", objective, OBJECTIVES)]
+    if not (isinstance(objective, type) and issubclass(objective, AuxiliaryObjective)):
+        raise ValueError(
+            f"objective must be one of {', '.join(OBJECTIVES)}, 'module:Class' or an AuxiliaryObjective subclass, "
+            f"got {objective!r}"
+        )
+    return objective
+
+
+def _check_ent_coef(ent_coef: Any) -> None:
+    accepted = f"ent_coef must be a number >= 0, 'auto' or 'auto_<initial value > 0>', got {ent_coef!r}"
+    if isinstance(ent_coef, str):
+        if ent_coef == "auto":
+            return
+        try:
+            initial = float(ent_coef.split("_", 1)[1]) if ent_coef.startswith("auto_") else None
+        except ValueError:
+            initial = None
+        if initial is None or not initial > 0:
+            raise ValueError(accepted)
+    elif isinstance(ent_coef, bool) or not isinstance(ent_coef, (int, float)) or not ent_coef >= 0:
+        raise ValueError(accepted)
+
+
+def choose_objective(
+    algo_class: type, objective: Any, objective_kwargs: dict[str, Any] | None, policy_kwargs: dict[str, Any]
+) -> tuple[type[AuxiliaryObjective] | None, dict[str, Any]]:
+    """The objective class and its user-given arguments; takes the ``aux_objective_*`` entries out of
+    ``policy_kwargs`` (the policy receives them from :meth:`_setup_model`)."""
+    in_policy_kwargs = {
+        key: policy_kwargs.pop(key) for key in ("aux_objective_class", "aux_objective_kwargs") if key in policy_kwargs
+    }
+    fixed = algo_class.objective_class
+    if fixed is not None:
+        given = [
+            name for name, value in (("objective", objective), ("objective_kwargs", objective_kwargs)) if value is not None
+        ]
+        given += [f"policy_kwargs[{key!r}]" for key in in_policy_kwargs]
+        if given:
+            raise TypeError(
+                f"{algo_class.__name__} trains {fixed.__name__}, configured by its own arguments; remove "
+                f"{', '.join(given)} (ObjectiveSAC takes any objective)"
+            )
+        return fixed, {}
+    if in_policy_kwargs:
+        if objective is not None or objective_kwargs is not None:
+            raise ValueError("Give the objective either as objective/objective_kwargs or in policy_kwargs, not both")
+        objective = in_policy_kwargs.get("aux_objective_class")
+        objective_kwargs = in_policy_kwargs.get("aux_objective_kwargs")
+    if objective is None:
+        return None, {}  # only valid for a model that load() fills in (checked in _setup_model)
+    objective = resolve_objective(objective)
+    objective_kwargs = dict(objective_kwargs or {})
+    accepted = [name for name in inspect.signature(objective.__init__).parameters if name not in _POLICY_SUPPLIED]
+    check_keys(f"objective_kwargs of {objective.__name__}", objective_kwargs, accepted)
+    return objective, objective_kwargs
+
+
+def refuse_unknown_arguments(algo_class: type, unknown: dict[str, Any]) -> None:
+    """Raise a TypeError naming each unknown keyword argument, with the closest accepted one."""
+    accepted = {
+        name
+        for cls in algo_class.__mro__
+        if "__init__" in vars(cls) and hasattr(cls, "objective_class")
+        for name, parameter in inspect.signature(cls.__init__).parameters.items()
+        if parameter.kind in (parameter.KEYWORD_ONLY, parameter.POSITIONAL_OR_KEYWORD)
+        and name not in ("self", "_init_setup_model")
+    }
+    names = ", ".join(f"{name!r}{close_match_hint(name, accepted)}" for name in sorted(unknown))
+    raise TypeError(f"{algo_class.__name__} got unknown arguments {names}; accepted: {', '.join(sorted(accepted))}")
+
+
+def check_arguments(
+    algo: Any,
+    env: Any,
+    target_update_interval: Any,
+    policy_kwargs: dict[str, Any],
+    base_init: Any,
+    *,
+    batch_size: Any,
+    tau: float,
+    gamma: float,
+    learning_rate: Any,
+    ent_coef: Any,
+) -> None:
+    """Reject bad scaffold arguments of ``algo`` (an ObjectiveSAC under construction, its own hyperparameters set as
+    attributes); ``base_init`` is ``ObjectiveSAC.__init__``, whose defaults tell which arguments were given."""
+    name = type(algo).__name__
+    observation_space = getattr(env, "observation_space", None)
+    if observation_space is not None and not isinstance(observation_space, spaces.Box):
+        raise ValueError(f"{name} needs a Box observation space (an image or a vector), got {observation_space}")
+    action_space = getattr(env, "action_space", None)
+    if action_space is not None and not isinstance(action_space, spaces.Box):
+        raise ValueError(f"{name} needs a continuous (Box) action space, got {action_space}")
+    min_batch_size = 1 if algo.objective is None else algo.objective.min_batch_size
+    check_int("batch_size", batch_size, min_batch_size, why=" (the objective compares pairs)" if min_batch_size > 1 else "")
+    check_int("actor_update_freq", algo.actor_update_freq, 1)
+    check_int("target_update_interval", target_update_interval, 1)
+    for arg, value in (("tau", tau), ("encoder_tau", algo.encoder_tau), ("gamma", gamma)):
+        check_number(arg, value, 0, 1)
+    check_number("dynamics_weight_decay", algo.dynamics_weight_decay, 0)
+    _check_ent_coef(ent_coef)
+    check_choice("update_order", algo.update_order, UPDATE_ORDERS)
+    lrs = {"learning_rate": learning_rate, "ent_coef_lr": algo.ent_coef_lr}
+    lrs.update({f"{group}_lr": getattr(algo, f"{group}_lr") for group in ("actor", "critic", "encoder", "dynamics")})
+    for arg, value in lrs.items():
+        if isinstance(value, (int, float)) and not value > 0:
+            raise ValueError(f"{arg} must be > 0 (or a schedule), got {value}")
+    for group in OPTIMIZER_GROUPS:
+        betas = getattr(algo, f"{group}_betas")
+        if len(betas) != 2 or not all(0.0 <= b < 1.0 for b in betas):
+            raise ValueError(f"{group}_betas must be two numbers in [0, 1), got {betas}")
+    if algo.objective is not None and not algo.objective.trains_encoder:
+        defaults = inspect.signature(base_init).parameters
+        unused = [arg for arg in AUX_OPTIMIZER_ARGUMENTS if getattr(algo, arg) != defaults[arg].default]
+        if unused:
+            raise TypeError(
+                f"{name} trains no auxiliary objective ({algo.objective.__name__}), so {', '.join(unused)} "
+                "would configure optimizers that never step; remove them"
+            )
+    if "betas" in (policy_kwargs.get("optimizer_kwargs") or {}):
+        raise ValueError("Set Adam betas per network (actor_betas, critic_betas, ...), not in optimizer_kwargs")
