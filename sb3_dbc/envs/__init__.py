@@ -1,25 +1,37 @@
-"""Pixel dm-control environments with distractor backgrounds (see :mod:`sb3_dbc.envs.dmc`)."""
+"""Pixel environments with distractor backgrounds: dm-control (:mod:`sb3_dbc.envs.dmc`) and highway driving
+(:mod:`sb3_dbc.envs.highway`). The distractor kinds are listed in :mod:`sb3_dbc.envs.distractor_registry`; every
+``sb3_dbc/...`` Gymnasium id is registered by :mod:`sb3_dbc.envs.registration` when this package is imported.
+"""
 
+from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, DISTRACTORS, DistractorKind, DistractorSpec
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS, BackgroundSource, IdealGasBackground, PhotoPanBackground
-from sb3_dbc.envs.dmc import DISTRACTORS, PLANET_ACTION_REPEAT, make_dmc_env
-from sb3_dbc.envs.highway import HIGHWAY_ENV_ID, make_highway_env, register_highway_envs
-from sb3_dbc.envs.registration import env_id, register_dmc_envs
+from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT, make_dmc_env
+from sb3_dbc.envs.highway import make_highway_env
+from sb3_dbc.envs.registration import (
+    HIGHWAY_ENV_ID,
+    env_id,
+    register_dmc_envs,
+    register_env_ids,
+    register_highway_envs,
+)
 from sb3_dbc.envs.video import VIDEO_EXTENSIONS, VideoBackground, find_video_files, split_video_files
 from sb3_dbc.envs.visualize import frame_strip, save_frame_strip
 from sb3_dbc.envs.wrappers import ActionRepeat, ChannelFrameStack, DmcPixelObservation, FlattenDmcState
 
-register_dmc_envs()
-register_highway_envs()  # does not import highway-env (an optional dependency)
+register_env_ids()  # does not import highway-env (an optional dependency)
 
 __all__ = [
     "DEFAULT_PHOTOS",
     "DISTRACTORS",
+    "DISTRACTOR_KINDS",
     "HIGHWAY_ENV_ID",
     "PLANET_ACTION_REPEAT",
     "VIDEO_EXTENSIONS",
     "ActionRepeat",
     "BackgroundSource",
     "ChannelFrameStack",
+    "DistractorKind",
+    "DistractorSpec",
     "DmcPixelObservation",
     "FlattenDmcState",
     "IdealGasBackground",
@@ -31,6 +43,7 @@ __all__ = [
     "make_dmc_env",
     "make_highway_env",
     "register_dmc_envs",
+    "register_env_ids",
     "register_highway_envs",
     "save_frame_strip",
     "split_video_files",

@@ -32,102 +32,43 @@ from collections.abc import Sequence
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 from dm_control import suite
 from shimmy.dm_control_compatibility import DmControlCompatibilityV0
 
-from sb3_dbc.envs.distractors import (
-    BackgroundSource,
-    IdealGasBackground,
-    PhotoPanBackground,
-    check_kwargs,
+from sb3_dbc.common.checks import check_choice, check_int
+from sb3_dbc.envs.arguments import (
+    ACTION_REPEAT_RANGE,
+    FRAME_STACK_RANGE,
+    IMAGE_SIZE_RANGE,
+    RENDER_MODES,
+    check_flag,
+    check_image_size,
+    check_render_mode,
+    check_seed,
 )
+from sb3_dbc.envs.distractor_registry import DISTRACTORS, DistractorSpec
 from sb3_dbc.envs.rendering import BACKGROUND_REGIONS, RENDER_QUALITIES, DmcCamera, check_camera_id
-from sb3_dbc.envs.video import VideoBackground, find_video_files
 from sb3_dbc.envs.wrappers import ActionRepeat, CameraRender, ChannelFrameStack, DmcPixelObservation, FlattenDmcState
 
-#: Accepted ``distractor`` names.
-DISTRACTORS = ("none", "ideal_gas", "video")
+__all__ = [
+    "ACTION_REPEAT_RANGE",
+    "DISTRACTORS",
+    "FRAME_STACK_RANGE",
+    "IMAGE_SIZE_RANGE",
+    "PLANET_ACTION_REPEAT",
+    "RENDER_MODES",
+    "check_task",
+    "make_dmc_env",
+]
+
 #: Per-domain action repeat of PlaNet / SAC-AE / CURL (not the authors' DBC scripts, which use 2 everywhere).
 PLANET_ACTION_REPEAT = {"cartpole": 8, "reacher": 4, "cheetah": 4, "ball_in_cup": 4, "finger": 2, "walker": 2}
-#: Accepted ranges (inclusive).
-IMAGE_SIZE_RANGE = (16, 512)
-FRAME_STACK_RANGE = (1, 16)
-ACTION_REPEAT_RANGE = (1, 32)
-#: Render modes accepted by ``render_mode``.
-RENDER_MODES = (None, "rgb_array")
-
-
-def _check_int(name: str, value: Any, bounds: tuple[int, int]) -> int:
-    low, high = bounds
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an int in [{low}, {high}], got {value!r} ({type(value).__name__}).")
-    if not low <= value <= high:
-        raise ValueError(f"{name}={value} is out of range: accepted [{low}, {high}].")
-    return int(value)
-
-
-def _check_image_size(image_size: int | Sequence[int]) -> tuple[int, int]:
-    if isinstance(image_size, (int, np.integer)) and not isinstance(image_size, bool):
-        size = _check_int("image_size", image_size, IMAGE_SIZE_RANGE)
-        return size, size
-    if isinstance(image_size, Sequence) and not isinstance(image_size, str) and len(image_size) == 2:
-        height = _check_int("image_size height", image_size[0], IMAGE_SIZE_RANGE)
-        width = _check_int("image_size width", image_size[1], IMAGE_SIZE_RANGE)
-        return height, width
-    raise TypeError(f"image_size must be an int or a (height, width) pair, got {image_size!r}.")
-
-
-def _check_choice(name: str, value: Any, accepted: Sequence[Any]) -> None:
-    if value not in accepted:
-        raise ValueError(f"Unknown {name} {value!r}; accepted: {', '.join(repr(a) for a in accepted)}.")
 
 
 def check_task(domain: str, task: str) -> None:
     """Raise a ValueError if ``(domain, task)`` is not a dm-control suite task, listing the valid ones."""
-    domains = sorted(suite.TASKS_BY_DOMAIN)
-    if domain not in suite.TASKS_BY_DOMAIN:
-        raise ValueError(f"Unknown dm-control domain {domain!r}; valid domains: {', '.join(domains)}.")
-    tasks = suite.TASKS_BY_DOMAIN[domain]
-    if task not in tasks:
-        raise ValueError(f"Unknown task {task!r} for domain {domain!r}; valid tasks: {', '.join(tasks)}.")
-
-
-def _make_background(
-    distractor: str,
-    height: int,
-    width: int,
-    grayscale: bool,
-    video_dir: str | os.PathLike | None,
-    video_files: Sequence[str] | None,
-    video_max_frames: int,
-    video_cache_mb: float,
-    distractor_kwargs: dict[str, Any],
-) -> BackgroundSource | None:
-    if distractor != "video" and (video_dir is not None or video_files is not None):
-        raise ValueError(f"video_dir / video_files are only used with distractor='video', got distractor={distractor!r}.")
-    if distractor == "none":
-        if distractor_kwargs:
-            raise ValueError(f"distractor_kwargs {sorted(distractor_kwargs)} given with distractor='none'.")
-        return None
-    if distractor == "ideal_gas":
-        check_kwargs(distractor, distractor_kwargs, IdealGasBackground.KWARGS)
-        return IdealGasBackground(height, width, grayscale=grayscale, **distractor_kwargs)
-    # distractor == "video"
-    if video_dir is not None and video_files is not None:
-        raise ValueError("Give either video_dir or video_files, not both.")
-    if video_dir is None and video_files is None:
-        check_kwargs("video (offline photo default)", distractor_kwargs, PhotoPanBackground.KWARGS)
-        return PhotoPanBackground(height, width, grayscale=grayscale, **distractor_kwargs)
-    if distractor_kwargs:
-        raise ValueError(
-            f"distractor_kwargs {sorted(distractor_kwargs)} are not used with video files; "
-            "use video_max_frames and video_cache_mb."
-        )
-    if isinstance(video_files, (str, os.PathLike)):
-        raise TypeError("video_files must be a list of paths; use video_dir for a folder or a glob pattern.")
-    files = find_video_files(video_dir) if video_dir is not None else list(video_files)  # type: ignore[arg-type]
-    return VideoBackground(height, width, files, grayscale=grayscale, max_frames=video_max_frames, cache_mb=video_cache_mb)
+    check_choice("dm-control domain", domain, sorted(suite.TASKS_BY_DOMAIN))
+    check_choice(f"{domain} task", task, suite.TASKS_BY_DOMAIN[domain])
 
 
 def make_dmc_env(
@@ -198,50 +139,40 @@ def make_dmc_env(
     :raises ValueError: for an unknown name or an out-of-range value (the message lists what is accepted).
     """
     check_task(domain, task)
-    height, width = _check_image_size(image_size)
-    action_repeat = _check_int("action_repeat", action_repeat, ACTION_REPEAT_RANGE)
-    if seed is not None:
-        seed = _check_int("seed", seed, (0, 2**32 - 1))
-    _check_choice("distractor", distractor, DISTRACTORS)
-    _check_choice("background", background, BACKGROUND_REGIONS)
-    _check_choice("render_quality", render_quality, RENDER_QUALITIES)
-    _check_choice("render_mode", render_mode, RENDER_MODES)
-    for name, flag in (("grayscale_background", grayscale_background), ("from_pixels", from_pixels)):
-        if not isinstance(flag, (bool, np.bool_)):
-            raise TypeError(f"{name} must be True or False, got {flag!r}.")
-    if isinstance(video_max_frames, bool) or not isinstance(video_max_frames, (int, np.integer)) or video_max_frames < 1:
-        raise ValueError(f"video_max_frames must be an int >= 1, got {video_max_frames!r}.")
-    if not isinstance(video_cache_mb, (int, float)) or not video_cache_mb > 0:
-        raise ValueError(f"video_cache_mb must be a number > 0, got {video_cache_mb!r}.")
+    height, width = check_image_size(image_size)
+    action_repeat = check_int("action_repeat", action_repeat, *ACTION_REPEAT_RANGE)
+    seed = check_seed(seed)
+    spec = DistractorSpec(
+        distractor=distractor,
+        video_dir=video_dir,
+        video_files=video_files,
+        grayscale_background=grayscale_background,
+        distractor_kwargs=distractor_kwargs,
+        video_max_frames=video_max_frames,
+        video_cache_mb=video_cache_mb,
+    )
+    check_choice("background", background, BACKGROUND_REGIONS)
+    check_choice("render_quality", render_quality, RENDER_QUALITIES)
+    check_render_mode(render_mode)
+    from_pixels = check_flag("from_pixels", from_pixels)
     task_kwargs = dict(task_kwargs or {})
     if "random" in task_kwargs:
-        raise ValueError("task_kwargs must not contain 'random': pass seed= instead (it also seeds the distractor).")
+        raise ValueError(
+            f"task_kwargs must not contain 'random' (got random={task_kwargs['random']!r}): pass seed= instead "
+            "(it also seeds the distractor)"
+        )
     task_kwargs["random"] = seed
     if from_pixels:
-        frame_stack = 3 if frame_stack is None else _check_int("frame_stack", frame_stack, FRAME_STACK_RANGE)
+        frame_stack = 3 if frame_stack is None else check_int("frame_stack", frame_stack, *FRAME_STACK_RANGE)
     else:
-        if distractor != "none":
-            raise ValueError(f"distractor={distractor!r} needs from_pixels=True (a state observation has no background).")
+        if spec.kind.has_background:
+            raise ValueError(f"distractor={distractor!r} needs from_pixels=True (a state observation has no background)")
         if frame_stack not in (None, 1):
             raise ValueError(
-                f"frame_stack={frame_stack!r} with from_pixels=False: state observations are not stacked (use 1)."
+                f"frame_stack={frame_stack!r} with from_pixels=False: state observations are not stacked (use 1 or None)"
             )
     # Build the background first: bad video files fail before any MuJoCo context exists.
-    background_source = None
-    if from_pixels:
-        background_source = _make_background(
-            distractor,
-            height,
-            width,
-            bool(grayscale_background),
-            video_dir,
-            video_files,
-            video_max_frames,
-            video_cache_mb,
-            dict(distractor_kwargs or {}),
-        )
-    elif distractor_kwargs:
-        raise ValueError(f"distractor_kwargs {sorted(distractor_kwargs)} given with from_pixels=False.")
+    background_source = spec.build(height, width) if from_pixels else None
 
     dm_env = suite.load(domain, task, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
     # render_mode only marks the env; our outer wrappers implement render() with their own camera.

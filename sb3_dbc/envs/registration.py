@@ -1,25 +1,57 @@
-"""Gymnasium ids for every dm-control suite task: ``"sb3_dbc/{domain}-{task}-v0"``.
+"""Every Gymnasium id of sb3_dbc, registered in one place when :mod:`sb3_dbc` is imported.
 
-Registered when :mod:`sb3_dbc` is imported. Keyword arguments given to ``gym.make`` go to
-:func:`sb3_dbc.make_dmc_env`::
+* ``"sb3_dbc/{domain}-{task}-v0"`` for every dm-control suite task (entry point :func:`sb3_dbc.make_dmc_env`);
+* ``"sb3_dbc/{domain}-{task}-{kind}-v0"`` for each of those and each distractor kind that has a background
+  (``ideal_gas``, ``video``: the kinds of :mod:`sb3_dbc.envs.distractor_registry`), the same env with that
+  ``distractor`` as a default keyword argument. rl_zoo3 looks hyperparameters up by env id and names log folders
+  after it, so each distractor setting needs an id of its own;
+* ``"sb3_dbc/highway-v0"`` (entry point :func:`sb3_dbc.make_highway_env`). Registering it does not import
+  highway-env, an optional dependency; making it without highway-env raises an ImportError saying how to install it.
+
+Keyword arguments given to ``gym.make`` go to the entry point and override the id's own::
 
     import gymnasium as gym
     import sb3_dbc  # noqa: F401  (registers the ids)
 
     env = gym.make("sb3_dbc/cheetah-run-v0", distractor="ideal_gas", render_quality="fast")
+    env = gym.make("sb3_dbc/cheetah-run-video-v0", image_size=64)
 
-No ``TimeLimit`` is added (``max_episode_steps=None``): dm-control's own time limit ends each
-episode, as a truncation.
+No ``TimeLimit`` is added (``max_episode_steps=None``): the env's own time limit ends each episode, as a truncation.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 import gymnasium as gym
 from dm_control import suite
 
+from sb3_dbc.envs.distractor_registry import background_kinds
+
+__all__ = [
+    "DISTRACTOR_ID_KWARGS",
+    "ENTRY_POINT",
+    "HIGHWAY_ENTRY_POINT",
+    "HIGHWAY_ENV_ID",
+    "NAMESPACE",
+    "base_env_ids",
+    "distractor_env_id",
+    "env_id",
+    "register_distractor_env_ids",
+    "register_dmc_envs",
+    "register_env_ids",
+    "register_highway_envs",
+]
+
 #: Namespace of the registered ids.
 NAMESPACE = "sb3_dbc"
+#: Entry point of the dm-control ids.
 ENTRY_POINT = "sb3_dbc.envs.dmc:make_dmc_env"
+#: Gymnasium id of the highway driving env, and its entry point.
+HIGHWAY_ENV_ID = f"{NAMESPACE}/highway-v0"
+HIGHWAY_ENTRY_POINT = "sb3_dbc.envs.highway:make_highway_env"
+#: Distractor settings that get an env id of their own: id infix -> ``make_dmc_env`` keyword arguments.
+DISTRACTOR_ID_KWARGS: dict[str, dict[str, Any]] = {kind: {"distractor": kind} for kind in background_kinds()}
 
 
 def env_id(domain: str, task: str) -> str:
@@ -37,10 +69,86 @@ def register_dmc_envs() -> list[str]:
         name = env_id(domain, task)
         ids.append(name)
         if name not in gym.registry:
-            gym.register(
-                id=name,
-                entry_point=ENTRY_POINT,
-                kwargs={"domain": domain, "task": task},
-                max_episode_steps=None,
-            )
+            gym.register(id=name, entry_point=ENTRY_POINT, kwargs={"domain": domain, "task": task}, max_episode_steps=None)
     return ids
+
+
+def base_env_ids() -> list[str]:
+    """
+    :return: the registered dm-control ids without a distractor infix (``sb3_dbc/<domain>-<task>-v0``, made by
+        :func:`sb3_dbc.make_dmc_env`), sorted. Other ``sb3_dbc/`` ids (e.g. the highway env) are left out.
+    """
+    ids = []
+    for name, spec in gym.registry.items():
+        if spec.entry_point != ENTRY_POINT or "domain" not in spec.kwargs:
+            continue
+        if any(spec.name.endswith(f"-{infix}") for infix in DISTRACTOR_ID_KWARGS):
+            continue
+        ids.append(name)
+    return sorted(ids)
+
+
+def distractor_env_id(base_id: str, distractor: str) -> str:
+    """
+    :param base_id: a registered id such as ``"sb3_dbc/cheetah-run-v0"``.
+    :param distractor: a key of :data:`DISTRACTOR_ID_KWARGS`.
+    :return: the id with the distractor infix, e.g. ``"sb3_dbc/cheetah-run-video-v0"``.
+    """
+    if distractor not in DISTRACTOR_ID_KWARGS:
+        raise ValueError(f"Unknown distractor id infix {distractor!r}; accepted: {sorted(DISTRACTOR_ID_KWARGS)}")
+    spec = gym.spec(base_id)
+    prefix = f"{spec.namespace}/" if spec.namespace else ""
+    version = f"-v{spec.version}" if spec.version is not None else ""
+    return f"{prefix}{spec.name}-{distractor}{version}"
+
+
+def register_distractor_env_ids() -> list[str]:
+    """
+    Register ``<domain>-<task>-<distractor>-v<N>`` for every dm-control id of :func:`base_env_ids`.
+
+    The new spec copies the base spec (entry point, time limit, checker flags) and adds the distractor to its
+    kwargs, so ``env_kwargs`` from a YAML file or the command line still override everything.
+
+    :return: the ids registered by this call (already registered ones are left alone).
+    """
+    added = []
+    for base_id in base_env_ids():
+        base = gym.spec(base_id)
+        for infix, extra_kwargs in DISTRACTOR_ID_KWARGS.items():
+            new_id = distractor_env_id(base_id, infix)
+            if new_id in gym.registry:
+                continue
+            gym.register(
+                id=new_id,
+                entry_point=base.entry_point,
+                reward_threshold=base.reward_threshold,
+                nondeterministic=base.nondeterministic,
+                max_episode_steps=base.max_episode_steps,
+                order_enforce=base.order_enforce,
+                disable_env_checker=base.disable_env_checker,
+                additional_wrappers=base.additional_wrappers,
+                kwargs={**base.kwargs, **extra_kwargs},
+            )
+            added.append(new_id)
+    return added
+
+
+def register_highway_envs() -> list[str]:
+    """Register :data:`HIGHWAY_ENV_ID` (idempotent). Does not import highway-env.
+
+    :return: the registered ids.
+    """
+    if HIGHWAY_ENV_ID not in gym.registry:
+        gym.register(id=HIGHWAY_ENV_ID, entry_point=HIGHWAY_ENTRY_POINT, max_episode_steps=None)
+    return [HIGHWAY_ENV_ID]
+
+
+def register_env_ids() -> list[str]:
+    """Register every sb3_dbc id (idempotent; :mod:`sb3_dbc.envs` calls it on import).
+
+    :return: all the ids, sorted: dm-control tasks, their distractor variants and the highway env.
+    """
+    register_dmc_envs()
+    register_distractor_env_ids()
+    register_highway_envs()
+    return sorted(name for name in gym.registry if name.startswith(f"{NAMESPACE}/"))
