@@ -319,15 +319,12 @@ def enjoy_command(argv: Sequence[str]) -> int:
     return 0
 
 
-def _register_env_ids_quietly() -> None:
-    # Plotting needs the ids only to look up default action repeats; it must work without rl_zoo3 too.
-    import sb3_dbc  # noqa: F401  (registers sb3_dbc/<domain>-<task>-v0)
+def _register_env_ids_quietly() -> list[str]:
+    # Every sb3_dbc id (distractor variants and highway included) comes from sb3_dbc.envs.registration, without the
+    # zoo extra: plotting looks default action repeats up by id, and `envs` lists them.
+    from sb3_dbc.envs.registration import register_env_ids
 
-    try:
-        from sb3_dbc.zoo import register_distractor_env_ids
-    except ImportError:
-        return
-    register_distractor_env_ids()
+    return register_env_ids()
 
 
 def plot_command(argv: Sequence[str]) -> int:
@@ -380,10 +377,7 @@ def plot_command(argv: Sequence[str]) -> int:
 def envs_command(argv: Sequence[str]) -> int:
     """``sb3-dbc envs``: print the registered ``sb3_dbc/*`` Gymnasium ids."""
     argparse.ArgumentParser(prog=f"{PROG} envs", description="List the sb3_dbc/* Gymnasium ids.").parse_args(list(argv))
-    import gymnasium as gym
-
-    _register_env_ids_quietly()
-    for env_id in sorted(name for name in gym.registry if name.startswith("sb3_dbc/")):
+    for env_id in _register_env_ids_quietly():
         print(env_id)
     return 0
 

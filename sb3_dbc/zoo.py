@@ -1,15 +1,15 @@
 """rl_zoo3 integration: DBCSAC in the zoo's registries, distractor env ids and a fixed experiment manager.
 
-What this module adds to rl_zoo3 2.9.x (importing it registers the env ids; :func:`register_zoo` does the rest):
+What this module adds to rl_zoo3 2.9.x (:func:`register_zoo` does it):
 
 * ``"dbcsac"`` in ``rl_zoo3.utils.ALGOS`` (the dict ``train``, ``enjoy`` and the experiment manager all share),
   with an Optuna sampler and converter for DBCSAC's own parameters in ``rl_zoo3.hyperparams_opt``; likewise the
   comparison methods of :mod:`sb3_dbc.baselines` under the names of ``sb3_dbc.baselines.BASELINES``
   (``"encodersac"``, ``"reconstructionsac"``, ...), whose sampler searches the SAC knobs they share.
-* Gymnasium ids with a fixed distractor, one pair per registered ``sb3_dbc/<domain>-<task>-v0`` id:
-  ``sb3_dbc/<domain>-<task>-ideal_gas-v0`` and ``sb3_dbc/<domain>-<task>-video-v0``. rl_zoo3 looks hyperparameters
-  up by env id and names log folders after it, so each distractor setting needs an id of its own. Stock rl_zoo3
-  sees them with ``--gym-packages sb3_dbc.zoo`` (its evaluation envs then still miss the YAML ``env_kwargs``).
+* Gymnasium ids with a fixed distractor, one per registered ``sb3_dbc/<domain>-<task>-v0`` id and distractor
+  kind: ``sb3_dbc/<domain>-<task>-ideal_gas-v0``, ``sb3_dbc/<domain>-<task>-video-v0``. They are registered with
+  all the other ids on ``import sb3_dbc`` (:mod:`sb3_dbc.envs.registration`, re-exported here); stock rl_zoo3
+  sees them with ``--gym-packages sb3_dbc`` (its evaluation envs then still miss the YAML ``env_kwargs``).
 * :class:`DBCExperimentManager`, an ``ExperimentManager`` that
 
   - gives the evaluation env the YAML ``env_kwargs`` (rl_zoo3 2.9.2 applies them to the training env only:
@@ -39,7 +39,6 @@ from collections import OrderedDict
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import optuna
 from optuna.study import MaxTrialsCallback
 from optuna.trial import TrialState
@@ -47,13 +46,13 @@ from rl_zoo3.exp_manager import ExperimentManager
 from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
 from rl_zoo3.utils import ALGOS
 
-import sb3_dbc  # (importing it registers the sb3_dbc/<domain>-<task>-v0 ids the variants are made from)
+import sb3_dbc
 
-#: Distractor settings that get an env id of their own: id infix -> ``make_dmc_env`` keyword arguments.
-DISTRACTOR_ID_KWARGS: dict[str, dict[str, Any]] = {
-    "ideal_gas": {"distractor": "ideal_gas"},
-    "video": {"distractor": "video"},
-}
+# The env ids are registered on ``import sb3_dbc`` by sb3_dbc.envs.registration; its names stay importable from here.
+from sb3_dbc.envs.registration import DISTRACTOR_ID_KWARGS as DISTRACTOR_ID_KWARGS
+from sb3_dbc.envs.registration import base_env_ids as base_env_ids
+from sb3_dbc.envs.registration import distractor_env_id as distractor_env_id
+from sb3_dbc.envs.registration import register_distractor_env_ids
 
 #: Suffixes that mark an Optuna ``--storage`` value as a journal file (rl_zoo3 itself knows only ``.log``).
 JOURNAL_SUFFIXES = (".log", ".journal")
@@ -79,68 +78,6 @@ def register_zoo() -> None:
         HYPERPARAMS_SAMPLER[name] = sample_objective_sac_params
         HYPERPARAMS_CONVERTER[name] = convert_dbcsac_params
     register_distractor_env_ids()
-
-
-def base_env_ids() -> list[str]:
-    """
-    :return: the registered dm-control ids without a distractor infix (``sb3_dbc/<domain>-<task>-v0``, made by
-        :func:`sb3_dbc.make_dmc_env`), sorted. Other ``sb3_dbc/`` ids (e.g. the highway env) are left out.
-    """
-    from sb3_dbc.envs.registration import ENTRY_POINT
-
-    ids = []
-    for env_id, spec in gym.registry.items():
-        if spec.entry_point != ENTRY_POINT or "domain" not in spec.kwargs:
-            continue
-        if any(spec.name.endswith(f"-{infix}") for infix in DISTRACTOR_ID_KWARGS):
-            continue
-        ids.append(env_id)
-    return sorted(ids)
-
-
-def distractor_env_id(base_id: str, distractor: str) -> str:
-    """
-    :param base_id: a registered id such as ``"sb3_dbc/cheetah-run-v0"``.
-    :param distractor: a key of :data:`DISTRACTOR_ID_KWARGS`.
-    :return: the id with the distractor infix, e.g. ``"sb3_dbc/cheetah-run-video-v0"``.
-    """
-    if distractor not in DISTRACTOR_ID_KWARGS:
-        raise ValueError(f"Unknown distractor id infix {distractor!r}; accepted: {sorted(DISTRACTOR_ID_KWARGS)}")
-    spec = gym.spec(base_id)
-    prefix = f"{spec.namespace}/" if spec.namespace else ""
-    version = f"-v{spec.version}" if spec.version is not None else ""
-    return f"{prefix}{spec.name}-{distractor}{version}"
-
-
-def register_distractor_env_ids() -> list[str]:
-    """
-    Register ``<domain>-<task>-<distractor>-v<N>`` for every dm-control id of :func:`base_env_ids`.
-
-    The new spec copies the base spec (entry point, time limit, checker flags) and adds the distractor to its
-    kwargs, so ``env_kwargs`` from a YAML file or the command line still override everything.
-
-    :return: the ids registered by this call (already registered ones are left alone).
-    """
-    added = []
-    for base_id in base_env_ids():
-        base = gym.spec(base_id)
-        for infix, extra_kwargs in DISTRACTOR_ID_KWARGS.items():
-            new_id = distractor_env_id(base_id, infix)
-            if new_id in gym.registry:
-                continue
-            gym.register(
-                id=new_id,
-                entry_point=base.entry_point,
-                reward_threshold=base.reward_threshold,
-                nondeterministic=base.nondeterministic,
-                max_episode_steps=base.max_episode_steps,
-                order_enforce=base.order_enforce,
-                disable_env_checker=base.disable_env_checker,
-                additional_wrappers=base.additional_wrappers,
-                kwargs={**base.kwargs, **extra_kwargs},
-            )
-            added.append(new_id)
-    return added
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -432,6 +369,3 @@ def write_trials_csv(trials: list[optuna.trial.FrozenTrial], path: str) -> None:
             row += [trial.params.get(key, "") for key in param_keys]
             row += [trial.user_attrs.get(key, "") for key in attr_keys]
             writer.writerow(row)
-
-
-register_distractor_env_ids()

@@ -103,7 +103,7 @@ def test_action_repeat_exposes_float32_actions_and_casts_back():
 
 @pytest.mark.parametrize("bad", [0, -1, 1.5, True])
 def test_action_repeat_rejects_bad_values(bad):
-    with pytest.raises(ValueError, match="action_repeat must be an int >= 1"):
+    with pytest.raises(ValueError, match="action_repeat must be an integer >= 1, got "):
         ActionRepeat(CountingEnv(), action_repeat=bad)
 
 
@@ -171,7 +171,7 @@ def test_frame_stack_of_one_is_the_frame():
 
 
 def test_frame_stack_rejects_bad_input():
-    with pytest.raises(ValueError, match="frame_stack must be an int >= 1"):
+    with pytest.raises(ValueError, match="frame_stack must be an integer >= 1, got 0"):
         ChannelFrameStack(ImageEnv(), num_stack=0)
     with pytest.raises(ValueError, match=r"channel-first \(C, H, W\)"):
         ChannelFrameStack(FlattenDmcState(CountingEnv()), num_stack=2)

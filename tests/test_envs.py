@@ -251,35 +251,43 @@ def test_video_files_train_eval_split(tmp_path):
 @pytest.mark.parametrize(
     "kwargs, error, match",
     [
-        (dict(domain="cheetahh"), ValueError, r"Unknown dm-control domain 'cheetahh'; valid domains: .*cheetah"),
-        (dict(task="walk"), ValueError, r"Unknown task 'walk' for domain 'cheetah'; valid tasks: run"),
-        (dict(distractor="noise"), ValueError, r"Unknown distractor 'noise'; accepted: 'none', 'ideal_gas', 'video'"),
-        (dict(background="floor"), ValueError, r"Unknown background 'floor'; accepted: 'sky', 'sky_floor'"),
-        (dict(render_quality="ultra"), ValueError, r"Unknown render_quality 'ultra'; accepted: 'default', 'fast'"),
+        (
+            dict(domain="cheetahh"),
+            ValueError,
+            r"Unknown dm-control domain 'cheetahh' \(did you mean 'cheetah'\?\); accepted: .*cheetah",
+        ),
+        (dict(task="walk"), ValueError, r"Unknown cheetah task 'walk'; accepted: run"),
+        (dict(distractor="noise"), ValueError, r"Unknown distractor 'noise' .*; accepted: none, ideal_gas, video"),
+        (dict(background="floor"), ValueError, r"Unknown background 'floor' .*; accepted: sky, sky_floor"),
+        (dict(render_quality="ultra"), ValueError, r"Unknown render_quality 'ultra'; accepted: default, fast"),
         (dict(render_mode="human"), ValueError, r"Unknown render_mode 'human'"),
-        (dict(image_size=8), ValueError, r"image_size=8 is out of range: accepted \[16, 512\]"),
-        (dict(image_size=1024), ValueError, r"image_size=1024 is out of range"),
-        (dict(image_size=(32, 4)), ValueError, r"image_size width=4 is out of range"),
+        (dict(image_size=8), ValueError, r"image_size must be an integer in \[16, 512\], got 8"),
+        (dict(image_size=1024), ValueError, r"image_size must be an integer in \[16, 512\], got 1024"),
+        (dict(image_size=(32, 4)), ValueError, r"image_size width must be an integer in \[16, 512\], got 4"),
         (dict(image_size=32.0), TypeError, r"image_size must be an int or a \(height, width\) pair"),
-        (dict(frame_stack=0), ValueError, r"frame_stack=0 is out of range: accepted \[1, 16\]"),
-        (dict(frame_stack=17), ValueError, r"frame_stack=17 is out of range"),
-        (dict(action_repeat=0), ValueError, r"action_repeat=0 is out of range: accepted \[1, 32\]"),
-        (dict(action_repeat=2.5), TypeError, r"action_repeat must be an int"),
-        (dict(seed=-1), ValueError, r"seed=-1 is out of range"),
+        (dict(frame_stack=0), ValueError, r"frame_stack must be an integer in \[1, 16\], got 0"),
+        (dict(frame_stack=17), ValueError, r"frame_stack must be an integer in \[1, 16\], got 17"),
+        (dict(action_repeat=0), ValueError, r"action_repeat must be an integer in \[1, 32\], got 0"),
+        (dict(action_repeat=2.5), TypeError, r"action_repeat must be an integer in \[1, 32\], got 2.5 \(float\)"),
+        (dict(seed=-1), ValueError, r"seed must be an integer in \[0, 4294967295\], got -1"),
         (dict(from_pixels=False, distractor="ideal_gas"), ValueError, r"needs from_pixels=True"),
         (dict(from_pixels=False, frame_stack=3), ValueError, r"state observations are not stacked"),
         (dict(video_dir="videos"), ValueError, r"only used with distractor='video'"),
         (dict(task_kwargs={"random": 3}), ValueError, r"must not contain 'random': pass seed="),
         (dict(grayscale_background="no"), TypeError, r"grayscale_background must be True or False, got 'no'"),
-        (dict(video_max_frames=0), ValueError, r"video_max_frames must be an int >= 1, got 0"),
+        (dict(video_max_frames=0), ValueError, r"video_max_frames must be an integer >= 1, got 0"),
         (dict(video_cache_mb=-5), ValueError, r"video_cache_mb must be a number > 0, got -5"),
         (
             dict(distractor="ideal_gas", distractor_kwargs={"n_disc": 3}),
             ValueError,
-            r"Unknown distractor_kwargs \['n_disc'\].*accepted: dt, n_discs",
+            r"Unknown distractor_kwargs for distractor='ideal_gas' \['n_disc'\] \(did you mean 'n_discs'\?\); accepted: dt, ",
         ),
-        (dict(distractor="video", distractor_kwargs={"fps": 3}), ValueError, r"Unknown distractor_kwargs \['fps'\]"),
-        (dict(distractor_kwargs={"n_discs": 3}), ValueError, r"given with distractor='none'"),
+        (
+            dict(distractor="video", distractor_kwargs={"fps": 3}),
+            ValueError,
+            r"Unknown distractor_kwargs for distractor='video' without video files \['fps'\]; accepted: photos",
+        ),
+        (dict(distractor_kwargs={"n_discs": 3}), ValueError, r"Unknown distractor_kwargs for distractor='none' \['n_discs'\]"),
         (dict(distractor="video", video_dir="a", video_files=["b"]), ValueError, r"either video_dir or video_files"),
         (dict(distractor="video", video_files="clip.mp4"), TypeError, r"video_files must be a list"),
     ],
@@ -292,7 +300,10 @@ def test_bad_input_raises_clear_errors(kwargs, error, match):
 
 
 def test_bad_camera_and_video_input(tmp_path):
-    with pytest.raises(ValueError, match=r"camera_id=5 is out of range for this model: accepted -1 \(free camera\) to 1"):
+    with pytest.raises(
+        ValueError,
+        match=r"camera_id must be an integer in \[-1, 1\] \(-1: the free camera; this model has 2 fixed cameras\), got 5",
+    ):
         make_dmc_env("cartpole", "swingup", image_size=16, camera_id=5)
     empty = tmp_path / "empty"
     empty.mkdir()

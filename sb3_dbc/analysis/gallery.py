@@ -10,14 +10,24 @@ from typing import Any
 import numpy as np
 
 from sb3_dbc.analysis.rollout import check_positive_int
+from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS
 
-#: The default rows of :func:`distractor_gallery`: label -> :func:`sb3_dbc.make_dmc_env` keyword arguments.
-GALLERY_SETTINGS: dict[str, dict[str, Any]] = {
-    "none": {"distractor": "none"},
-    "ideal_gas": {"distractor": "ideal_gas"},
-    "video, sky": {"distractor": "video", "background": "sky"},
-    "video, sky_floor": {"distractor": "video", "background": "sky_floor"},
-}
+
+def _preset_settings() -> dict[str, dict[str, Any]]:
+    # One row per distractor kind, or one per background region where the kind names several ("video, sky").
+    settings: dict[str, dict[str, Any]] = {}
+    for name, kind in DISTRACTOR_KINDS.items():
+        if len(kind.gallery_regions) <= 1:
+            settings[name] = {"distractor": name}
+        else:
+            for region in kind.gallery_regions:
+                settings[f"{name}, {region}"] = {"distractor": name, "background": region}
+    return settings
+
+
+#: The default rows of :func:`distractor_gallery`: label -> :func:`sb3_dbc.make_dmc_env` keyword arguments, from
+#: the distractor registry (:data:`~sb3_dbc.envs.distractor_registry.DISTRACTOR_KINDS`).
+GALLERY_SETTINGS: dict[str, dict[str, Any]] = _preset_settings()
 
 
 def _resolve_settings(settings: Mapping[str, Mapping[str, Any]] | Sequence[str] | None) -> dict[str, dict[str, Any]]:

@@ -26,6 +26,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_dbc.analysis.encoding import _check_batch_size, check_model, encode_observations
 from sb3_dbc.analysis.rollout import as_gym_env, check_positive_int, check_spaces_match, find_wrapper, iter_rollout
+from sb3_dbc.envs.distractor_registry import background_kinds
 from sb3_dbc.envs.distractors import BackgroundSource
 from sb3_dbc.envs.wrappers import ChannelFrameStack, DmcPixelObservation
 
@@ -184,9 +185,10 @@ def invariance_score(
     num_stack = stack.num_stack if stack is not None else 1
     source = background_source if background_source is not None else pixel.background
     if source is None:
+        kinds = " or ".join(repr(kind) for kind in background_kinds())
         raise ValueError(
-            "invariance_score needs backgrounds to vary: the env has distractor='none'. Use an env with "
-            "distractor='ideal_gas' or 'video', or pass background_source=."
+            f"invariance_score needs backgrounds to vary: the env has distractor='none'. Use an env with "
+            f"distractor={kinds}, or pass background_source=."
         )
     if (source.height, source.width) != (pixel.camera.height, pixel.camera.width):
         raise ValueError(

@@ -22,10 +22,11 @@ from __future__ import annotations
 
 import abc
 from collections.abc import Sequence
-from typing import Any
 
 import cv2
 import numpy as np
+
+from sb3_dbc.common.checks import check_int, check_number
 
 
 def to_background_frame(rgb: np.ndarray, grayscale: bool) -> np.ndarray:
@@ -38,15 +39,6 @@ def to_background_frame(rgb: np.ndarray, grayscale: bool) -> np.ndarray:
     if not grayscale:
         return rgb
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)[..., None]
-
-
-def check_kwargs(name: str, given: dict[str, Any], accepted: Sequence[str]) -> None:
-    """Raise a ValueError naming the unknown keys of ``given`` and the accepted ones."""
-    unknown = sorted(set(given) - set(accepted))
-    if unknown:
-        raise ValueError(
-            f"Unknown distractor_kwargs {unknown} for distractor {name!r}; accepted: {', '.join(sorted(accepted))}."
-        )
 
 
 class BackgroundSource(abc.ABC):
@@ -115,18 +107,10 @@ class IdealGasBackground(BackgroundSource):
         steps_per_frame: int = 1,
     ) -> None:
         super().__init__(height, width, grayscale)
-        if isinstance(n_discs, bool) or not isinstance(n_discs, (int, np.integer)) or not 1 <= n_discs <= 1000:
-            raise ValueError(f"n_discs must be an int in [1, 1000], got {n_discs!r}.")
-        if not 0.0 < radius <= 0.5:
-            raise ValueError(f"radius must be in (0, 0.5] (fraction of the box side), got {radius!r}.")
-        if not dt > 0.0:
-            raise ValueError(f"dt must be > 0, got {dt!r}.")
-        if isinstance(steps_per_frame, bool) or not isinstance(steps_per_frame, (int, np.integer)) or steps_per_frame < 1:
-            raise ValueError(f"steps_per_frame must be an int >= 1, got {steps_per_frame!r}.")
-        self.n_discs = int(n_discs)
-        self.radius = float(radius)
-        self.dt = float(dt)
-        self.steps_per_frame = int(steps_per_frame)
+        self.n_discs = check_int("n_discs", n_discs, 1, 1000)
+        self.radius = check_number("radius", radius, 0.0, 0.5, low_open=True, why=" (fraction of the box side)")
+        self.dt = check_number("dt", dt, 0.0, low_open=True)
+        self.steps_per_frame = check_int("steps_per_frame", steps_per_frame, 1)
 
         from matplotlib import colormaps  # imported lazily: only this distractor needs it
 

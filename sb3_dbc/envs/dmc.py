@@ -10,7 +10,8 @@ default. The paper gives no per-task table; the per-task values common in the pi
 literature it builds on (PlaNet, SAC-AE, CURL), for comparisons with those papers, are
 :data:`PLANET_ACTION_REPEAT`: cartpole 8, reacher 4, cheetah 4, ball_in_cup 4, finger 2, walker 2.
 
-Distractors (``distractor=``):
+Distractors (``distractor=``, the kinds of :data:`~sb3_dbc.envs.distractor_registry.DISTRACTOR_KINDS`; the
+distractor arguments are checked by :class:`~sb3_dbc.envs.distractor_registry.DistractorSpec`):
 
 * ``"none"``: the stock dm-control scene;
 * ``"ideal_gas"``: the paper's "simple distractors", discs moving like an ideal gas,
@@ -158,8 +159,8 @@ def make_dmc_env(
     task_kwargs = dict(task_kwargs or {})
     if "random" in task_kwargs:
         raise ValueError(
-            f"task_kwargs must not contain 'random' (got random={task_kwargs['random']!r}): pass seed= instead "
-            "(it also seeds the distractor)"
+            "task_kwargs must not contain 'random': pass seed= instead (it also seeds the distractor); "
+            f"got random={task_kwargs['random']!r}"
         )
     task_kwargs["random"] = seed
     if from_pixels:

@@ -117,7 +117,7 @@ def _highway_config(
     extra = dict(highway_config or {})
     for key in extra:
         if key in RESERVED_CONFIG_KEYS:
-            raise ValueError(f"highway_config must not set {key!r} (got {extra[key]!r}): {RESERVED_CONFIG_KEYS[key]}")
+            raise ValueError(f"highway_config must not set {key!r}: {RESERVED_CONFIG_KEYS[key]} (got {extra[key]!r})")
     check_keys("highway_config keys", extra, set(HighwayEnvFast.default_config()) - set(RESERVED_CONFIG_KEYS))
     return {
         **extra,

@@ -46,9 +46,9 @@ class DrivingReward(gym.Wrapper):
 
     def __init__(self, env: gym.Env, impulse_coef: float = 1e-4, steer_coef: float = 1.0, vehicle_mass: float = VEHICLE_MASS):
         super().__init__(env)
-        self.impulse_coef = check_number("impulse_coef", impulse_coef, 0.0)
-        self.steer_coef = check_number("steer_coef", steer_coef, 0.0)
-        self.vehicle_mass = check_number("vehicle_mass", vehicle_mass, 0.0, low_open=True, why=" (kg)")
+        self.impulse_coef = check_number("impulse_coef", impulse_coef, 0)
+        self.steer_coef = check_number("steer_coef", steer_coef, 0)
+        self.vehicle_mass = check_number("vehicle_mass", vehicle_mass, 0, low_open=True, why=" (kg)")
         space = env.action_space
         if not isinstance(space, spaces.Box) or space.shape != (2,):
             raise ValueError(f"DrivingReward needs the 2-d [throttle, steering] Box action space, got {space}.")

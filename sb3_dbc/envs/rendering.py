@@ -23,6 +23,8 @@ import mujoco
 import numpy as np
 from dm_control.mujoco.engine import Camera, Physics
 
+from sb3_dbc.common.checks import check_choice, check_int
+
 #: Accepted ``render_quality`` names: "default" renders like dm-control; "fast" turns off shadows
 #: and reflections, which are most of the cost of a small render.
 RENDER_QUALITIES = ("default", "fast")
@@ -44,14 +46,8 @@ def world_plane_geom_ids(physics: Physics) -> np.ndarray:
 
 def check_camera_id(physics: Physics, camera_id: int) -> None:
     """Raise a clear error unless ``camera_id`` is -1 (free camera) or a fixed camera of the model."""
-    ncam = physics.model.ncam
-    if isinstance(camera_id, bool) or not isinstance(camera_id, (int, np.integer)):
-        raise TypeError(f"camera_id must be an int, got {camera_id!r} ({type(camera_id).__name__}).")
-    if not -1 <= camera_id < ncam:
-        raise ValueError(
-            f"camera_id={camera_id} is out of range for this model: accepted -1 (free camera) to {ncam - 1} "
-            f"({ncam} fixed cameras)."
-        )
+    ncam = int(physics.model.ncam)
+    check_int("camera_id", camera_id, -1, ncam - 1, why=f" (-1: the free camera; this model has {ncam} fixed cameras)")
 
 
 class DmcCamera:
@@ -74,10 +70,8 @@ class DmcCamera:
         render_quality: str = "default",
         background_region: str = "sky",
     ) -> None:
-        if render_quality not in RENDER_QUALITIES:
-            raise ValueError(f"Unknown render_quality {render_quality!r}; accepted: {', '.join(RENDER_QUALITIES)}.")
-        if background_region not in BACKGROUND_REGIONS:
-            raise ValueError(f"Unknown background {background_region!r}; accepted: {', '.join(BACKGROUND_REGIONS)}.")
+        check_choice("render_quality", render_quality, RENDER_QUALITIES)
+        check_choice("background", background_region, BACKGROUND_REGIONS)
         check_camera_id(physics, camera_id)
         # The offscreen framebuffer is sized from the model XML (640x480 for most suite tasks) and is
         # allocated with the rendering context on first use: enlarge it now if a bigger image is asked for.

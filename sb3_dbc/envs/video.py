@@ -34,6 +34,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from sb3_dbc.common.checks import check_int, check_number
 from sb3_dbc.envs.distractors import BackgroundSource, to_background_frame
 
 #: File extensions searched for in a ``video_dir`` folder (case-insensitive).
@@ -89,8 +90,7 @@ def split_video_files(
     :return: ``(train_files, eval_files)``, each sorted.
     :raises ValueError: fewer than two files, or ``eval_fraction`` outside (0, 1).
     """
-    if not 0.0 < eval_fraction < 1.0:
-        raise ValueError(f"eval_fraction must be in (0, 1), got {eval_fraction!r}.")
+    eval_fraction = check_number("eval_fraction", eval_fraction, 0.0, 1.0, low_open=True, high_open=True)
     if isinstance(video_dir, (str, os.PathLike)):
         files = find_video_files(video_dir)
     else:
@@ -160,14 +160,10 @@ class VideoBackground(BackgroundSource):
         cache_mb: float = 512.0,
     ) -> None:
         super().__init__(height, width, grayscale)
-        if isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer)) or max_frames < 1:
-            raise ValueError(f"video_max_frames must be an int >= 1, got {max_frames!r}.")
-        if not cache_mb > 0:
-            raise ValueError(f"video_cache_mb must be > 0, got {cache_mb!r}.")
+        self.max_frames = check_int("video_max_frames", max_frames, 1)
+        self.cache_bytes = int(check_number("video_cache_mb", cache_mb, 0, low_open=True) * 2**20)
         if len(files) == 0:
             raise ValueError("video_files is empty: give at least one video file.")
-        self.max_frames = int(max_frames)
-        self.cache_bytes = int(cache_mb * 2**20)
         readable = []
         for path in files:
             path = os.path.expanduser(os.fspath(path))

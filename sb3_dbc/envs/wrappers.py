@@ -21,6 +21,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sb3_dbc.common.checks import check_int
 from sb3_dbc.envs.distractors import BackgroundSource
 from sb3_dbc.envs.rendering import DmcCamera
 
@@ -39,9 +40,7 @@ class ActionRepeat(gym.Wrapper):
 
     def __init__(self, env: gym.Env, action_repeat: int) -> None:
         super().__init__(env)
-        if isinstance(action_repeat, bool) or not isinstance(action_repeat, (int, np.integer)) or action_repeat < 1:
-            raise ValueError(f"action_repeat must be an int >= 1, got {action_repeat!r}.")
-        self.action_repeat = int(action_repeat)
+        self.action_repeat = check_int("action_repeat", action_repeat, 1)
         metadata = dict(env.metadata)
         inner_dt = getattr(env.unwrapped, "dt", None)
         if inner_dt:
@@ -262,8 +261,7 @@ class ChannelFrameStack(gym.Wrapper):
 
     def __init__(self, env: gym.Env, num_stack: int) -> None:
         super().__init__(env)
-        if isinstance(num_stack, bool) or not isinstance(num_stack, (int, np.integer)) or num_stack < 1:
-            raise ValueError(f"frame_stack must be an int >= 1, got {num_stack!r}.")
+        num_stack = check_int("frame_stack", num_stack, 1)
         space = env.observation_space
         if not isinstance(space, spaces.Box) or len(space.shape) != 3:
             raise ValueError(f"ChannelFrameStack needs a channel-first (C, H, W) Box observation space, got {space}.")
