@@ -1,0 +1,119 @@
+"""The distractor registry and DistractorSpec: one place for the distractor kinds and their arguments."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from sb3_dbc.analysis.gallery import GALLERY_SETTINGS  # noqa: E402
+from sb3_dbc.common.checks import ArgumentTypeError  # noqa: E402
+from sb3_dbc.envs import DISTRACTORS  # noqa: E402
+from sb3_dbc.envs.distractor_registry import (  # noqa: E402
+    DISTRACTOR_ARGUMENTS,
+    DISTRACTOR_KINDS,
+    DistractorKind,
+    DistractorSpec,
+    background_kinds,
+)
+from sb3_dbc.envs.distractors import BackgroundSource, IdealGasBackground, PhotoPanBackground  # noqa: E402
+from sb3_dbc.envs.dmc import make_dmc_env  # noqa: E402
+from sb3_dbc.envs.highway import make_highway_env  # noqa: E402
+from sb3_dbc.envs.video import VideoBackground  # noqa: E402
+
+
+def test_registry_lists_the_kinds():
+    assert DISTRACTORS == ("none", "ideal_gas", "video") == tuple(DISTRACTOR_KINDS)
+    assert background_kinds() == ("ideal_gas", "video")
+    for name, kind in DISTRACTOR_KINDS.items():
+        assert isinstance(kind, DistractorKind) and kind.name == name
+        assert all(issubclass(cls, BackgroundSource) for cls in kind.background_classes)
+    assert DISTRACTOR_KINDS["ideal_gas"].kwargs == IdealGasBackground.KWARGS
+    assert DISTRACTOR_KINDS["video"].kwargs == PhotoPanBackground.KWARGS
+    assert DISTRACTOR_KINDS["video"].takes_video_files and not DISTRACTOR_KINDS["ideal_gas"].takes_video_files
+    assert not DISTRACTOR_KINDS["none"].has_background
+
+
+def test_spec_defaults_match_the_env_builders():
+    import dataclasses
+    import inspect
+
+    defaults = {f.name: f.default for f in dataclasses.fields(DistractorSpec)}
+    assert tuple(defaults) == DISTRACTOR_ARGUMENTS
+    for builder in (make_dmc_env, make_highway_env):
+        parameters = inspect.signature(builder).parameters
+        assert {name: parameters[name].default for name in DISTRACTOR_ARGUMENTS} == defaults, builder.__name__
+    spec = DistractorSpec()
+    assert spec.distractor == "none" and spec.distractor_kwargs == {} and spec.build(24, 24) is None
+
+
+def test_spec_builds_each_kind():
+    rng = np.random.default_rng(0)
+    gas = DistractorSpec(distractor="ideal_gas", distractor_kwargs={"n_discs": 3}).build(24, 32)
+    assert isinstance(gas, IdealGasBackground) and gas.n_discs == 3
+    assert gas.reset(rng).shape == (24, 32, 1)
+    photos = DistractorSpec(distractor="video", grayscale_background=False, distractor_kwargs={"photos": ["coffee"]})
+    source = photos.build(16, 16)
+    assert isinstance(source, PhotoPanBackground) and source.reset(rng).shape == (16, 16, 3)
+    assert not photos.has_video_files and photos.kind is DISTRACTOR_KINDS["video"]
+
+
+def test_spec_normalises_values():
+    spec = DistractorSpec(
+        distractor="video",
+        video_files=["a.mp4", "b.mp4"],
+        grayscale_background=np.bool_(False),
+        video_max_frames=np.int64(10),
+        video_cache_mb=3,
+    )
+    assert spec.video_files == ("a.mp4", "b.mp4") and spec.has_video_files
+    assert spec.grayscale_background is False and type(spec.video_max_frames) is int and spec.video_cache_mb == 3.0
+    with pytest.raises(AttributeError):
+        spec.distractor = "none"  # type: ignore[misc]
+
+
+def test_spec_builds_video_files(tmp_path):
+    import imageio.v3 as iio
+
+    frames = np.random.default_rng(0).integers(0, 256, size=(6, 16, 16, 3), dtype=np.uint8)
+    iio.imwrite(tmp_path / "clip.mp4", frames, plugin="pyav", fps=10, codec="libx264")
+    for spec in (
+        DistractorSpec(distractor="video", video_dir=tmp_path, video_max_frames=4),
+        DistractorSpec(distractor="video", video_files=[str(tmp_path / "clip.mp4")], video_max_frames=4),
+    ):
+        source = spec.build(16, 16)
+        assert isinstance(source, VideoBackground) and source.max_frames == 4
+        assert source.files == [str(tmp_path / "clip.mp4")]
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        ({"distractor": "noise"}, ValueError, r"Unknown distractor 'noise' \(did you mean 'none'\?\); accepted: none, "),
+        ({"distractor": "ideal_gas", "video_dir": "v"}, ValueError, r"only used with distractor='video', got distractor="),
+        ({"distractor": "video", "video_dir": "v", "video_files": ["a"]}, ValueError, "either video_dir or video_files"),
+        ({"distractor": "video", "video_files": "a.mp4"}, ArgumentTypeError, r"video_files must be a list of paths, got"),
+        ({"distractor": "video", "video_files": ["a"], "distractor_kwargs": {"photos": []}}, ValueError, "with video files"),
+        ({"distractor": "ideal_gas", "distractor_kwargs": {"radus": 1}}, ValueError, r"\['radus'\] \(did you mean 'radius'"),
+        ({"distractor": "ideal_gas", "distractor_kwargs": [("n_discs", 3)]}, ArgumentTypeError, "must be a dict"),
+        ({"grayscale_background": 1}, ArgumentTypeError, r"grayscale_background must be True or False, got 1 \(int\)"),
+        ({"video_max_frames": 0}, ValueError, r"video_max_frames must be an integer >= 1, got 0"),
+        ({"video_cache_mb": float("nan")}, ValueError, r"video_cache_mb must be a number > 0, got nan"),
+    ],
+)
+def test_spec_rejects_bad_arguments(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        DistractorSpec(**kwargs)
+
+
+def test_gallery_presets_come_from_the_registry():
+    assert GALLERY_SETTINGS == {
+        "none": {"distractor": "none"},
+        "ideal_gas": {"distractor": "ideal_gas"},
+        "video, sky": {"distractor": "video", "background": "sky"},
+        "video, sky_floor": {"distractor": "video", "background": "sky_floor"},
+    }
+    assert {row["distractor"] for row in GALLERY_SETTINGS.values()} == set(DISTRACTOR_KINDS)

@@ -1,0 +1,107 @@
+"""Every sb3_dbc Gymnasium id comes from sb3_dbc.envs.registration, on ``import sb3_dbc`` alone (no zoo extra)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import gymnasium as gym  # noqa: E402
+import pytest  # noqa: E402
+from dm_control import suite  # noqa: E402
+
+import sb3_dbc  # noqa: E402, F401  (registers the ids)
+from sb3_dbc.cli import main  # noqa: E402
+from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, background_kinds  # noqa: E402
+from sb3_dbc.envs.registration import (  # noqa: E402
+    DISTRACTOR_ID_KWARGS,
+    ENTRY_POINT,
+    HIGHWAY_ENV_ID,
+    base_env_ids,
+    distractor_env_id,
+    env_id,
+    register_env_ids,
+)
+
+#: Blocks the zoo extra (optuna, rl_zoo3) in a fresh interpreter, so that nothing can register ids through it.
+BLOCK_ZOO = """
+import importlib.abc, sys
+
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("optuna", "rl_zoo3"):
+            raise ImportError(f"No module named {name!r} (blocked by the test)")
+        return None
+
+sys.meta_path.insert(0, Block())
+"""
+
+
+def run_python(script: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    return subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300, env=env)
+
+
+def expected_ids() -> list[str]:
+    ids = [HIGHWAY_ENV_ID]
+    for domain, task in suite.ALL_TASKS:
+        ids.append(env_id(domain, task))
+        ids += [f"sb3_dbc/{domain}-{task}-{kind}-v0" for kind in background_kinds()]
+    return sorted(ids)
+
+
+def test_register_env_ids_is_every_id_and_idempotent():
+    ids = register_env_ids()
+    assert ids == expected_ids()
+    assert register_env_ids() == ids
+    assert len(ids) == len(suite.ALL_TASKS) * (1 + len(background_kinds())) + 1
+    assert all(name in gym.registry for name in ids)
+
+
+def test_distractor_ids_follow_the_registry():
+    assert set(DISTRACTOR_ID_KWARGS) == {name for name, kind in DISTRACTOR_KINDS.items() if kind.has_background}
+    assert "none" not in DISTRACTOR_ID_KWARGS
+    base = base_env_ids()
+    assert len(base) == len(suite.ALL_TASKS) and HIGHWAY_ENV_ID not in base
+    for kind, kwargs in DISTRACTOR_ID_KWARGS.items():
+        spec = gym.spec(distractor_env_id("sb3_dbc/walker-walk-v0", kind))
+        assert spec.entry_point == ENTRY_POINT and spec.max_episode_steps is None
+        assert spec.kwargs == {"domain": "walker", "task": "walk", **kwargs}
+    with pytest.raises(ValueError, match=r"Unknown distractor id infix 'none'; accepted: \['ideal_gas', 'video'\]"):
+        distractor_env_id("sb3_dbc/walker-walk-v0", "none")
+
+
+def test_import_sb3_dbc_alone_makes_distractor_ids():
+    """``import sb3_dbc`` registers the distractor ids, without the zoo module or its extra."""
+    script = BLOCK_ZOO + textwrap.dedent(
+        """
+        import gymnasium as gym
+        import sb3_dbc
+
+        assert "sb3_dbc.zoo" not in sys.modules
+        env = gym.make("sb3_dbc/cartpole-swingup-ideal_gas-v0", image_size=32, render_quality="fast")
+        obs, info = env.reset(seed=0)
+        assert obs.shape == (9, 32, 32), obs.shape
+        assert env.unwrapped.spec.kwargs["distractor"] == "ideal_gas"
+        assert env.get_wrapper_attr("background") is not None
+        env.close()
+        print("OK")
+        """
+    )
+    result = run_python(script)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip().endswith("OK")
+
+
+def test_envs_command_lists_every_id(capsys):
+    assert main(["envs"]) == 0
+    assert capsys.readouterr().out.split() == expected_ids()
+
+
+def test_envs_command_without_the_zoo_extra_lists_every_id():
+    result = run_python(BLOCK_ZOO + "from sb3_dbc.cli import main\nmain(['envs'])\n")
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == expected_ids()
