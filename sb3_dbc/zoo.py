@@ -52,7 +52,7 @@ import sb3_dbc
 from sb3_dbc.envs.registration import DISTRACTOR_ID_KWARGS as DISTRACTOR_ID_KWARGS
 from sb3_dbc.envs.registration import base_env_ids as base_env_ids
 from sb3_dbc.envs.registration import distractor_env_id as distractor_env_id
-from sb3_dbc.envs.registration import register_distractor_env_ids
+from sb3_dbc.envs.registration import register_distractor_env_ids as register_distractor_env_ids
 
 #: Suffixes that mark an Optuna ``--storage`` value as a journal file (rl_zoo3 itself knows only ``.log``).
 JOURNAL_SUFFIXES = (".log", ".journal")
@@ -63,7 +63,7 @@ WORKER_ATTR = "worker"
 
 def register_zoo() -> None:
     """
-    Register DBCSAC, its hyperparameter sampler and the distractor env ids with rl_zoo3 and Gymnasium.
+    Register DBCSAC and its hyperparameter sampler with rl_zoo3 (the env ids are registered on ``import sb3_dbc``).
 
     Idempotent. rl_zoo3's modules import these dicts by name, so adding keys in place reaches all of them
     (``train``'s ``--algo`` choices are computed when its parser is built, i.e. after this call).
@@ -77,7 +77,6 @@ def register_zoo() -> None:
         ALGOS[name] = algo_class
         HYPERPARAMS_SAMPLER[name] = sample_objective_sac_params
         HYPERPARAMS_CONVERTER[name] = convert_dbcsac_params
-    register_distractor_env_ids()
 
 
 # ----------------------------------------------------------------------------------------------------------------
