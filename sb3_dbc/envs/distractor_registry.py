@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from typing import Any
 
 from sb3_dbc.common.checks import ArgumentTypeError, check_choice, check_int, check_keys, check_number
@@ -143,7 +143,7 @@ class DistractorSpec:
     video_dir: str | os.PathLike | None = None
     video_files: Sequence[str] | None = None
     grayscale_background: bool = True
-    distractor_kwargs: Mapping[str, Any] | None = field(default=None)
+    distractor_kwargs: Mapping[str, Any] | None = None
     video_max_frames: int = 1000
     video_cache_mb: float = 512.0
 
