@@ -298,7 +298,7 @@ def test_zoo_registers_every_method(zoo):
     from rl_zoo3.hyperparams_opt import HYPERPARAMS_CONVERTER, HYPERPARAMS_SAMPLER
     from rl_zoo3.utils import ALGOS
 
-    for name, algo in BASELINES.items():
+    for name, algo in {"objectivesac": ObjectiveSAC, **BASELINES}.items():
         assert ALGOS[name] is algo
         assert HYPERPARAMS_SAMPLER[name] is zoo.sample_objective_sac_params
         assert HYPERPARAMS_CONVERTER[name] is zoo.convert_dbcsac_params
@@ -310,6 +310,10 @@ def test_zoo_registers_every_method(zoo):
     params = zoo.sample_objective_sac_params(trial, 2, 1, {})
     assert params == {"learning_rate": 3e-4, "batch_size": 64, "tau": 0.02, "encoder_tau": 0.1, "actor_update_freq": 1}
     EncoderSAC("CnnPolicy", image_env(), **tiny(**params))  # every sampled argument is one every method accepts
+    # A YAML entry for any objective: --algo objectivesac with objective and objective_kwargs.
+    entry = yaml.safe_load("objective: castro\nobjective_kwargs: {psi_hidden: 16, psi_pairs: permutation}\n")
+    model = ALGOS["objectivesac"]("CnnPolicy", image_env(), **tiny(**entry))
+    assert type(model.policy.aux_objective) is CastroBisimObjective and model.policy.aux_objective.psi_pairs == "permutation"
 
 
 def test_config_files_cover_the_papers_tasks_and_build(zoo):

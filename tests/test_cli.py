@@ -15,7 +15,8 @@ import pytest
 from cli_fixtures import ENV_ID, REPO, TINY_ENTRY, error_of, tiny_config_fixture, write_config  # noqa: F401  (the tiny_config fixture)
 
 from sb3_dbc import zoo, zoo_logs
-from sb3_dbc.cli import CLIError, main, resolve_config
+from sb3_dbc.cli import main
+from sb3_dbc.cli.commands import CLIError, resolve_config
 
 
 def run_cli(args, cwd, timeout=300):

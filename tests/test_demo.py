@@ -1,10 +1,9 @@
-"""``sb3-dbc demo`` (sb3_dbc.demo) with a tiny config; ``make demo`` runs ``zoo_configs/demo.yml``."""
+"""``sb3-dbc demo`` (sb3_dbc.cli.demo) with a tiny config; ``make demo`` runs ``zoo_configs/demo.yml``."""
 
 import pytest
 from cli_fixtures import ENV_ID, TINY_ENTRY, error_of, tiny_config_fixture, write_config  # noqa: F401  (the tiny_config fixture)
 
-from sb3_dbc import demo
-from sb3_dbc.cli import main
+from sb3_dbc.cli import demo, main
 
 
 def test_demo_writes_model_curve_and_frames(tmp_path, tiny_config, capsys):

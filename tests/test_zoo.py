@@ -247,10 +247,10 @@ def load_config(name):
         return yaml.safe_load(file)
 
 
-#: DBCSAC's bisimulation variant configs (``--algo dbcsac``) and the options each sets over zoo_configs/dbcsac.yml.
+#: DBCSAC's bisimulation distance configs (``--algo dbcsac``) and the options each sets over zoo_configs/dbcsac.yml.
 VARIANT_CONFIGS = {
-    "dbcsac_mico.yml": {"bisim_distance": "mico", "mico_beta": 0.1},
-    "dbcsac_simsr.yml": {"bisim_distance": "simsr", "simsr_reward_scale": 1.0},
+    "dbcsac_mico.yml": {"bisim_distance": "mico", "bisim_distance_kwargs": {"beta": 0.1}},
+    "dbcsac_simsr.yml": {"bisim_distance": "simsr", "bisim_distance_kwargs": {"reward_scale": 1.0}},
     "dbcsac_robust.yml": {"bisim_distance": "smooth_l1_per_dim", "latent_max_norm": 100.0, "intrinsic_reward_coef": 0.1},
 }
 

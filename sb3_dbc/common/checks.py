@@ -15,6 +15,7 @@ import numpy as np
 
 __all__ = [
     "ArgumentTypeError",
+    "check_bool",
     "check_choice",
     "check_int",
     "check_keys",
@@ -125,3 +126,10 @@ def check_keys(name: str, given: Mapping[str, Any], accepted: Iterable[str]) -> 
     if unknown:
         hints = "".join(close_match_hint(key, accepted) for key in unknown)
         raise ValueError(f"Unknown {name} {unknown}{hints}; accepted: {', '.join(accepted) or 'none'}")
+
+
+def check_bool(name: str, value: Any) -> bool:
+    """Return ``value`` as a ``bool`` if it is ``True`` or ``False`` (numpy's included), else raise ArgumentTypeError."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ArgumentTypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
+    return bool(value)

@@ -1,13 +1,12 @@
 """Checks and ranges of the arguments that every env builder (dm-control, highway) takes the same way.
 
 The checks themselves are those of :mod:`sb3_dbc.common.checks`; this module only fixes the accepted ranges and
-the two composite arguments (an image size given as one side or a pair, a True/False flag).
+one composite argument (an image size given as one side or a pair).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 
@@ -19,7 +18,6 @@ __all__ = [
     "IMAGE_SIZE_RANGE",
     "RENDER_MODES",
     "SEED_RANGE",
-    "check_flag",
     "check_image_size",
     "check_render_mode",
     "check_seed",
@@ -47,13 +45,6 @@ def check_image_size(image_size: int | Sequence[int]) -> tuple[int, int]:
         f"image_size must be an int or a (height, width) pair of ints in {list(IMAGE_SIZE_RANGE)}, "
         f"got {image_size!r} ({type(image_size).__name__})"
     )
-
-
-def check_flag(name: str, value: Any) -> bool:
-    """Return ``value`` as a ``bool`` if it is ``True`` or ``False`` (numpy's included), else raise ArgumentTypeError."""
-    if not isinstance(value, (bool, np.bool_)):
-        raise ArgumentTypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
-    return bool(value)
 
 
 def check_seed(seed: int | None) -> int | None:

@@ -20,8 +20,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-from sb3_dbc.common.checks import ArgumentTypeError, check_choice, check_int, check_keys, check_number
-from sb3_dbc.envs.arguments import check_flag
+from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_choice, check_int, check_keys, check_number
 from sb3_dbc.envs.distractors import BackgroundSource, IdealGasBackground, PhotoPanBackground
 from sb3_dbc.envs.video import VideoBackground, find_video_files
 
@@ -150,7 +149,7 @@ class DistractorSpec:
     def __post_init__(self) -> None:
         set_ = object.__setattr__  # frozen: normalised values are set once, here
         kind = DISTRACTOR_KINDS[check_choice("distractor", self.distractor, DISTRACTOR_KINDS)]
-        set_(self, "grayscale_background", check_flag("grayscale_background", self.grayscale_background))
+        set_(self, "grayscale_background", check_bool("grayscale_background", self.grayscale_background))
         set_(self, "video_max_frames", check_int("video_max_frames", self.video_max_frames, 1))
         set_(self, "video_cache_mb", check_number("video_cache_mb", self.video_cache_mb, 0, low_open=True))
         if not kind.takes_video_files and (self.video_dir is not None or self.video_files is not None):

@@ -36,13 +36,12 @@ import gymnasium as gym
 from dm_control import suite
 from shimmy.dm_control_compatibility import DmControlCompatibilityV0
 
-from sb3_dbc.common.checks import check_choice, check_int
+from sb3_dbc.common.checks import check_bool, check_choice, check_int
 from sb3_dbc.envs.arguments import (
     ACTION_REPEAT_RANGE,
     FRAME_STACK_RANGE,
     IMAGE_SIZE_RANGE,
     RENDER_MODES,
-    check_flag,
     check_image_size,
     check_render_mode,
     check_seed,
@@ -155,7 +154,7 @@ def make_dmc_env(
     check_choice("background", background, BACKGROUND_REGIONS)
     check_choice("render_quality", render_quality, RENDER_QUALITIES)
     check_render_mode(render_mode)
-    from_pixels = check_flag("from_pixels", from_pixels)
+    from_pixels = check_bool("from_pixels", from_pixels)
     task_kwargs = dict(task_kwargs or {})
     if "random" in task_kwargs:
         raise ValueError(

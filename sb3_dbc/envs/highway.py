@@ -54,11 +54,10 @@ from typing import Any
 
 import gymnasium as gym
 
-from sb3_dbc.common.checks import check_int, check_keys, check_number
+from sb3_dbc.common.checks import check_bool, check_int, check_keys, check_number
 from sb3_dbc.envs.arguments import (
     ACTION_REPEAT_RANGE,
     FRAME_STACK_RANGE,
-    check_flag,
     check_image_size,
     check_render_mode,
     check_seed,
@@ -225,9 +224,9 @@ def make_highway_env(
         video_cache_mb=video_cache_mb,
     )
     check_render_mode(render_mode)
-    random_vehicle_colors = check_flag("random_vehicle_colors", random_vehicle_colors)
-    random_ego_color = check_flag("random_ego_color", random_ego_color)
-    offroad_terminal = check_flag("offroad_terminal", offroad_terminal)
+    random_vehicle_colors = check_bool("random_vehicle_colors", random_vehicle_colors)
+    random_ego_color = check_bool("random_ego_color", random_ego_color)
+    offroad_terminal = check_bool("offroad_terminal", offroad_terminal)
     view_length = check_number("view_length", view_length, 0.0, 1000.0, low_open=True)
     ego_position = check_number("ego_position", ego_position, 0.0, 1.0)
     simulation_frequency = check_int("simulation_frequency", simulation_frequency, 1, 100)

@@ -1,6 +1,6 @@
 """``sb3-dbc demo``: a short CPU-sized DBCSAC run through the same ``train`` and ``plot`` machinery as full runs.
 
-It trains with :func:`sb3_dbc.cli.train_command` on ``zoo_configs/demo.yml`` (or another one-entry config), then
+It trains with :func:`sb3_dbc.cli.commands.train_command` on ``zoo_configs/demo.yml`` (or another one-entry config), then
 writes into the output folder: rl_zoo3's logs and model, a learning-curve PNG and final-return CSV
 (:func:`sb3_dbc.plotting.summarize_runs`), a PNG strip of observation frames played by the best evaluated policy,
 and ``summary.txt``. ``make demo`` runs ``python -m sb3_dbc demo --output demo_output``.
@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from sb3_dbc.cli import CONFIG_DIR, PROG, CLIError, load_yaml, train_command
+from sb3_dbc.cli.commands import CONFIG_DIR, PROG, CLIError, load_yaml, train_command
 
 
 def _demo_frames(model: Any, env_id: str, env_kwargs: dict[str, Any], n_frames: int, seed: int) -> tuple[list, list]:
