@@ -106,3 +106,22 @@ def latent_batch(batch_size: int = 4, latent_dim: int = 3, seed: int = 0, **over
     )
     fields.update(overrides)
     return LatentBatch(**fields)
+
+
+def tiny(**overrides) -> dict:
+    """Keyword arguments of any method for fast tests: 200 transitions of replay, [32, 32] MLPs, an 8-d latent, 20
+    random steps, seed 0."""
+    kwargs = dict(
+        buffer_size=200,
+        learning_starts=20,
+        batch_size=16,
+        policy_kwargs=dict(net_arch=[32, 32], features_extractor_kwargs=dict(features_dim=8)),
+        seed=0,
+    )
+    kwargs.update(overrides)
+    return kwargs
+
+
+def image_env() -> TinyImageEnv:
+    """A 9x32x32 TinyImageEnv."""
+    return TinyImageEnv(size=32)

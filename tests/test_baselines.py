@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch as th
 import yaml
-from dbc_fakes import TinyImageEnv, TinyStateEnv, single_thread  # noqa: F401  (single_thread is a fixture)
+from dbc_fakes import TinyImageEnv, TinyStateEnv, image_env, single_thread, tiny  # noqa: F401  (single_thread is a fixture)
 from stable_baselines3.common.logger import KVWriter, Logger, configure
 from torch import nn
 
@@ -40,23 +40,6 @@ pytestmark = pytest.mark.usefixtures("single_thread")
 REPO = Path(__file__).resolve().parent.parent
 VARIANT_OPTIONS = ("bisim_distance", "latent_max_norm", "intrinsic_reward_coef")
 SAC_KEYS = {"critic_loss", "actor_loss", "ent_coef", "ent_coef_loss", "latent_norm", "learning_rate", "n_updates"}
-
-
-def tiny(**overrides) -> dict:
-    """9x32x32 images, 200 transitions of replay, [32, 32] MLPs, an 8-d latent, 20 random steps."""
-    kwargs = dict(
-        buffer_size=200,
-        learning_starts=20,
-        batch_size=16,
-        policy_kwargs=dict(net_arch=[32, 32], features_extractor_kwargs=dict(features_dim=8)),
-        seed=0,
-    )
-    kwargs.update(overrides)
-    return kwargs
-
-
-def image_env() -> TinyImageEnv:
-    return TinyImageEnv(size=32)
 
 
 class CaptureWriter(KVWriter):

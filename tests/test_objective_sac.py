@@ -5,7 +5,7 @@ step, ``update_targets``), argument errors, and save/load with a user's objectiv
 import numpy as np
 import pytest
 import torch as th
-from dbc_fakes import TinyImageEnv, single_thread  # noqa: F401  (single_thread is a fixture)
+from dbc_fakes import image_env, single_thread, tiny  # noqa: F401  (single_thread is a fixture)
 from gymnasium import spaces
 from torch import nn
 
@@ -21,22 +21,6 @@ from sb3_dbc.objectives import (
 )
 
 pytestmark = pytest.mark.usefixtures("single_thread")
-
-
-def tiny(**overrides) -> dict:
-    kwargs = dict(
-        buffer_size=200,
-        learning_starts=20,
-        batch_size=16,
-        policy_kwargs=dict(net_arch=[32, 32], features_extractor_kwargs=dict(features_dim=8)),
-        seed=0,
-    )
-    kwargs.update(overrides)
-    return kwargs
-
-
-def image_env() -> TinyImageEnv:
-    return TinyImageEnv(size=32)
 
 
 class ConstantObjective(AuxiliaryObjective):

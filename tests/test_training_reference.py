@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch as th
-from dbc_fakes import TinyImageEnv, TinyStateEnv
+from dbc_fakes import TinyImageEnv, TinyStateEnv, single_thread  # noqa: F401  (single_thread is a fixture)
 from stable_baselines3.common.logger import KVWriter, Logger
 
 from sb3_dbc import DBCSAC, CastroBisimSAC, ContrastiveSAC, DeepMDPSAC, EncoderSAC, ReconstructionSAC
@@ -88,15 +88,7 @@ def fingerprint(name: str, observations: str) -> dict:
     }
 
 
-@pytest.fixture
-def one_thread():
-    threads = th.get_num_threads()
-    th.set_num_threads(1)
-    yield
-    th.set_num_threads(threads)
-
-
-@pytest.mark.usefixtures("one_thread")
+@pytest.mark.usefixtures("single_thread")
 @pytest.mark.parametrize(("name", "observations"), RUNS, ids=[f"{name}-{obs}" for name, obs in RUNS])
 def test_training_matches_the_reference(name, observations):
     expected = json.loads(REFERENCE.read_text())[f"{name}_{observations}"]

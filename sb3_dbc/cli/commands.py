@@ -176,6 +176,19 @@ def _register() -> None:
 # ----------------------------------------------------------------------------------------------------------------
 
 
+def _check_algo_and_env(known: argparse.Namespace, argv: list[str]) -> str:
+    """Import ``--gym-packages``, default ``--algo`` (added to ``argv``) and check it and ``--env``; return the algo."""
+    _import_gym_packages(known.gym_packages)
+    if known.algo is None:
+        argv += ["--algo", DEFAULT_ALGO]
+    algo = known.algo or DEFAULT_ALGO
+    check_algo(algo)
+    if known.env is None:
+        raise CLIError("--env is required, e.g. --env sb3_dbc/cheetah-run-v0")
+    check_env_id(known.env)
+    return algo
+
+
 def train_command(argv: Sequence[str]) -> int:
     """``sb3-dbc train``: validate, then run rl_zoo3's ``train()`` with :class:`~sb3_dbc.zoo.DBCExperimentManager`."""
     _register()
@@ -193,14 +206,7 @@ def train_command(argv: Sequence[str]) -> int:
             (("--storage",), {}),
             (("--gym-packages",), {"nargs": "+", "default": []}),
         )
-        _import_gym_packages(known.gym_packages)
-        if known.algo is None:
-            argv += ["--algo", DEFAULT_ALGO]
-        algo = known.algo or DEFAULT_ALGO
-        check_algo(algo)
-        if known.env is None:
-            raise CLIError("--env is required, e.g. --env sb3_dbc/cheetah-run-v0")
-        check_env_id(known.env)
+        algo = _check_algo_and_env(known, argv)
         conf, add_conf = resolve_config(algo, known.conf_file)
         if add_conf:
             argv += ["-conf", conf]
@@ -258,14 +264,7 @@ def enjoy_command(argv: Sequence[str]) -> int:
             (("--no-render",), {"action": "store_true"}),
             (("--gym-packages",), {"nargs": "+", "default": []}),
         )
-        _import_gym_packages(known.gym_packages)
-        if known.algo is None:
-            argv += ["--algo", DEFAULT_ALGO]
-        algo = known.algo or DEFAULT_ALGO
-        check_algo(algo)
-        if known.env is None:
-            raise CLIError("--env is required, e.g. --env sb3_dbc/cheetah-run-v0")
-        check_env_id(known.env)
+        algo = _check_algo_and_env(known, argv)
         from huggingface_sb3 import EnvironmentName
 
         try:
