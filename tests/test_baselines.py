@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch as th
 import yaml
-from dbc_fakes import TinyImageEnv, TinyStateEnv, image_env, single_thread, tiny  # noqa: F401  (single_thread is a fixture)
+from dbc_fakes import TinyStateEnv, image_env, single_thread, tiny  # noqa: F401  (single_thread is a fixture)
 from stable_baselines3.common.logger import KVWriter, Logger, configure
 from torch import nn
 
