@@ -16,10 +16,11 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, ReplayBufferSamples, Schedule
-from stable_baselines3.common.utils import FloatSchedule, polyak_update, update_learning_rate
+from stable_baselines3.common.utils import FloatSchedule, get_device, polyak_update, update_learning_rate
 from torch.nn import functional as F
 
 from sb3_dbc.buffers import FrameStackReplayBuffer, frame_stack_from_env
+from sb3_dbc.common.precision import autocast, check_precision, uses_bf16
 from sb3_dbc.objective_sac.arguments import OBJECTIVES, check_arguments, choose_objective, refuse_unknown_arguments
 from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy
 from sb3_dbc.objectives import AuxiliaryObjective, LatentBatch
@@ -96,6 +97,9 @@ class ObjectiveSAC(SAC):
     :param dynamics_weight_decay: weight decay of the objective's optimizer (the other optimizers take
         ``weight_decay`` from ``policy_kwargs['optimizer_kwargs']`` if given)
     :param update_order: ``"fused"`` (one conv pass per batch) or ``"sequential"`` (the DBC authors' evaluation order)
+    :param precision: ``"float32"``, ``"bf16"`` (the gradient step's forward passes under bfloat16 autocast, with
+        float32 weights, optimizer states and losses; refused where the device has no native bfloat16) or ``"auto"``
+        (bf16 where the device supports it, else float32); ``predict`` and evaluation always run in float32
     :param stats_window_size: rollout logging window
     :param tensorboard_log: tensorboard log folder
     :param policy_kwargs: policy keyword arguments (``net_arch``, ``features_extractor_kwargs``, ``log_std_bounds``, ...)
@@ -150,6 +154,7 @@ class ObjectiveSAC(SAC):
         ent_coef_betas: tuple[float, float] = (0.5, 0.999),
         dynamics_weight_decay: float = 1e-7,
         update_order: str = "fused",
+        precision: str = "float32",
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -173,6 +178,8 @@ class ObjectiveSAC(SAC):
         self.dynamics_betas, self.ent_coef_betas = dynamics_betas, ent_coef_betas
         self.dynamics_weight_decay = dynamics_weight_decay
         self.update_order = update_order
+        self.precision = precision
+        check_precision(precision, get_device(device))
         scaffold = dict(batch_size=batch_size, tau=tau, gamma=gamma, learning_rate=learning_rate, ent_coef=ent_coef)
         check_arguments(self, env, target_update_interval, policy_kwargs, ObjectiveSAC.__init__, **scaffold)
         super().__init__(
@@ -319,9 +326,12 @@ class ObjectiveSAC(SAC):
         self.policy.set_training_mode(True)
         self._update_learning_rates()
         logs: dict[str, list[th.Tensor]] = defaultdict(list)
+        bf16 = uses_bf16(self.precision, self.device)
         for _ in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            for key, value in self._gradient_step(replay_data).items():
+            with autocast(self.device, bf16):  # forward passes in bfloat16; weights, gradients, losses in float32
+                step_metrics = self._gradient_step(replay_data)
+            for key, value in step_metrics.items():
                 logs[key].append(value)
             self._n_updates += 1  # the global counter behind the actor and target schedules
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -342,15 +352,15 @@ class ObjectiveSAC(SAC):
         # target) and the target encoder (the target Q heads).
         with th.no_grad():
             next_h = encoder.trunk(next_obs)
-            target_next_z = self.policy.target_encoder(next_obs)
+            target_next_z = self.policy.target_encoder(next_obs).float()
             target_q = self._soft_td_target(data, next_h, target_next_z, ent_coef, discounts)
         h = encoder.trunk(obs)  # (B, trunk_dim), with gradient: the only conv pass over obs in "fused" order
-        z = encoder.head(h)
+        z = encoder.head(h).float()  # float32 under bf16 autocast: every loss reads float32 latents
         critic_loss = self._critic_loss(z, data.actions, target_q)
 
         if self.update_order == "fused":
             with th.no_grad():
-                next_z = encoder.head(next_h)
+                next_z = encoder.head(next_h).float()
             aux = self.policy.aux_objective(self._latent_batch(data, obs, z, next_z, target_next_z, discounts))
             self._critic_and_encoder_steps(critic_loss, aux["loss"])
         else:
@@ -358,8 +368,9 @@ class ObjectiveSAC(SAC):
             # The authors re-encode after the critic step: obs with gradient, next_obs as the transition target.
             h = encoder.trunk(obs)
             with th.no_grad():
-                next_z = encoder(next_obs)
-            aux = self.policy.aux_objective(self._latent_batch(data, obs, encoder.head(h), next_z, target_next_z, discounts))
+                next_z = encoder(next_obs).float()
+            z_after = encoder.head(h).float()
+            aux = self.policy.aux_objective(self._latent_batch(data, obs, z_after, next_z, target_next_z, discounts))
             self._step(aux["loss"], [self.policy.encoder_optimizer, self.policy.aux_optimizer])
 
         metrics = {key: value for key, value in aux.items() if key != "loss"}

@@ -48,10 +48,10 @@ class DBCActor(Actor):
         latent_pi = self.latent_pi(features)
         mean_actions = self.mu(latent_pi)
         if self.use_sde:
-            return mean_actions, self.log_std, dict(latent_sde=latent_pi)
+            return mean_actions.float(), self.log_std, dict(latent_sde=latent_pi.float())
         low, high = self.log_std_bounds
-        log_std = low + 0.5 * (high - low) * (th.tanh(self.log_std(latent_pi)) + 1.0)  # type: ignore[operator]
-        return mean_actions, log_std, {}
+        log_std = low + 0.5 * (high - low) * (th.tanh(self.log_std(latent_pi).float()) + 1.0)  # type: ignore[operator]
+        return mean_actions.float(), log_std, {}  # float32 under bf16 autocast: the log-probabilities need it
 
     def get_action_dist_params(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
         return self._dist_params(self.extract_features(obs, self.features_extractor))
@@ -246,7 +246,7 @@ class DBCPolicy(SACPolicy):
     def q_values(critic: ContinuousCritic, z: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """Every Q head of ``critic`` on latents ``z`` (B, Z) and actions (B, A): shape (B, n_critics)."""
         qvalue_input = th.cat([z, actions], dim=1)
-        return th.cat([q_net(qvalue_input) for q_net in critic.q_networks], dim=1)
+        return th.cat([q_net(qvalue_input).float() for q_net in critic.q_networks], dim=1)  # float32 for the losses
 
 
 CnnPolicy = DBCPolicy

@@ -75,7 +75,7 @@ class ReconstructionObjective(AuxiliaryObjective):
         z = batch.z
         target = batch.observations
         target = target - self.image_offset if self.is_image else target.reshape(target.shape[0], -1)
-        reconstruction = self.decoder(z)
+        reconstruction = self.decoder(z).float()  # float32 under bf16 autocast, for the loss
         if reconstruction.shape != target.shape:
             raise ValueError(
                 f"ReconstructionObjective: observations of shape {tuple(target.shape[1:])} do not match the decoder's "

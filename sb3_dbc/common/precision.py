@@ -1,0 +1,95 @@
+"""bfloat16 mixed precision for the gradient step: hardware detection, the autocast context, float32 losses.
+
+Under ``precision="bf16"`` the forward passes of a gradient step run inside ``torch.autocast(dtype=torch.bfloat16)``:
+convolutions and matrix products compute in bfloat16 (AMX / AVX512-BF16 on a CPU, tensor cores on a GPU), while the
+weights, their gradients and the optimizer states stay float32. Every loss is computed in float32: the networks'
+outputs are cast back before the losses (the latent, Q-values, the actor's mean and log-std, the dynamics
+prediction) and the loss functions decorated with :func:`float32_loss` run with autocast off on float32 inputs (the
+W2 square root, the Gaussian NLL, TD targets, log-probabilities, the entropy coefficient's loss).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import torch as th
+
+from sb3_dbc.common.checks import check_choice
+
+#: Accepted values of ``precision``.
+PRECISIONS = ("float32", "bf16", "auto")
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def bf16_supported(device: th.device | str) -> bool:
+    """Whether ``device`` computes bfloat16 natively: a CUDA device with bf16 support, or a CPU with AMX tiles or
+    AVX512-BF16 (without them, PyTorch emulates bfloat16 on a CPU, slower than float32)."""
+    device = th.device(device)
+    if device.type == "cuda":
+        return th.cuda.is_available() and th.cuda.is_bf16_supported()
+    if device.type == "cpu":
+        checks = [getattr(th.cpu, name, None) for name in ("_is_amx_tile_supported", "_is_avx512_bf16_supported")]
+        return any(check is not None and check() for check in checks)
+    return False
+
+
+def check_precision(precision: str, device: th.device | str) -> None:
+    """Refuse an unknown ``precision``, and ``"bf16"`` on a device without native bfloat16 (naming the device)."""
+    check_choice("precision", precision, PRECISIONS)
+    if precision == "bf16" and not bf16_supported(device):
+        raise ValueError(
+            f"precision='bf16' needs native bfloat16 on {th.device(device)} (a CUDA GPU with bf16 support, or a CPU "
+            "with AMX or AVX512-BF16), which this machine lacks: use precision='float32', or 'auto' to pick bf16 only "
+            "where it is supported"
+        )
+
+
+def uses_bf16(precision: str, device: th.device | str) -> bool:
+    """Whether ``precision`` runs the gradient step in bfloat16 on ``device`` (``"auto"``: where it is supported).
+
+    :raises ValueError: ``"bf16"`` on a device without native bfloat16, or an unknown value
+    """
+    check_precision(precision, device)
+    return precision == "bf16" or (precision == "auto" and bf16_supported(device))
+
+
+def autocast(device: th.device | str, enabled: bool) -> contextlib.AbstractContextManager:
+    """``torch.autocast`` to bfloat16 on ``device`` if ``enabled``, else a context that does nothing."""
+    if not enabled:
+        return contextlib.nullcontext()
+    return th.autocast(device_type=th.device(device).type, dtype=th.bfloat16)
+
+
+def _autocast_on(device_type: str) -> bool:
+    try:
+        return th.is_autocast_enabled(device_type)
+    except TypeError:  # torch < 2.4: no device argument
+        return th.is_autocast_cpu_enabled() if device_type == "cpu" else th.is_autocast_enabled()
+
+
+def _to_float32(value: Any) -> Any:
+    if isinstance(value, th.Tensor) and value.is_floating_point() and value.dtype != th.float32:
+        return value.float()
+    return value
+
+
+def float32_loss(fn: F) -> F:
+    """Decorate a loss function so that it always computes in float32: under autocast, or given lower-precision
+    tensors, it runs with autocast off on float32 copies of its tensor arguments (gradients flow back through the
+    casts). Called in plain float32 it runs unchanged."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        tensors = [value for value in (*args, *kwargs.values()) if isinstance(value, th.Tensor)]
+        device_type = tensors[0].device.type if tensors else "cpu"
+        lower_precision = any(t.is_floating_point() and t.dtype != th.float32 for t in tensors)
+        if not lower_precision and not _autocast_on(device_type):
+            return fn(*args, **kwargs)
+        with th.autocast(device_type=device_type, enabled=False):
+            return fn(*(_to_float32(a) for a in args), **{k: _to_float32(v) for k, v in kwargs.items()})
+
+    return wrapper  # type: ignore[return-value]

@@ -1,0 +1,158 @@
+"""bfloat16 mixed precision (sb3_dbc.common.precision and ``precision=`` of every method): hardware detection and
+its errors, float32 losses under autocast, and bf16 training: finite float32 weights, gradients and optimizer
+states, unchanged gradient routing, save/load across precisions."""
+
+import numpy as np
+import pytest
+import torch as th
+from dbc_fakes import image_env, single_thread, tiny  # noqa: F401  (single_thread is a fixture)
+from torch import nn
+
+from sb3_dbc import DBCSAC, CastroBisimSAC, ContrastiveSAC, ReconstructionSAC
+from sb3_dbc.common import precision
+from sb3_dbc.common.precision import autocast, bf16_supported, check_precision, float32_loss, uses_bf16
+from sb3_dbc.losses import bisimulation_loss
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+needs_bf16 = pytest.mark.skipif(not bf16_supported("cpu"), reason="this CPU has no native bfloat16 (AMX/AVX512-BF16)")
+
+
+@pytest.fixture
+def no_native_bf16(monkeypatch):
+    """Pretend this CPU lacks AMX and AVX512-BF16."""
+    for name in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"):
+        monkeypatch.setattr(th.cpu, name, lambda: False, raising=False)
+
+
+def snapshot(module: nn.Module) -> dict[str, th.Tensor]:
+    return {name: p.detach().clone() for name, p in module.named_parameters()}
+
+
+def test_detection_and_errors(no_native_bf16):
+    assert not bf16_supported("cpu")
+    assert not uses_bf16("auto", "cpu") and not uses_bf16("float32", "cpu")
+    with pytest.raises(ValueError, match=r"precision='bf16' needs native bfloat16 on cpu .* use precision='float32'"):
+        check_precision("bf16", "cpu")
+    with pytest.raises(ValueError, match=r"Unknown precision 'fp16' \(did you mean 'bf16'\?\); accepted: float32, bf16, auto"):
+        check_precision("fp16", "cpu")
+    # Construction refuses it at once; "auto" trains in float32 (no autocast).
+    with pytest.raises(ValueError, match="needs native bfloat16"):
+        DBCSAC("CnnPolicy", image_env(), **tiny(precision="bf16"))
+    model = DBCSAC("CnnPolicy", image_env(), **tiny(precision="auto"))
+    model.learn(30)
+    reference = DBCSAC("CnnPolicy", image_env(), **tiny()).learn(30)
+    assert all(th.equal(p, q) for p, q in zip(model.policy.parameters(), reference.policy.parameters(), strict=True))
+
+
+def test_detection_reads_the_cpu_flags(monkeypatch):
+    monkeypatch.setattr(th.cpu, "_is_amx_tile_supported", lambda: False, raising=False)
+    monkeypatch.setattr(th.cpu, "_is_avx512_bf16_supported", lambda: True, raising=False)
+    assert bf16_supported("cpu") and uses_bf16("auto", "cpu")
+
+
+def test_float32_loss_runs_in_float32_under_autocast():
+    seen = []
+
+    @float32_loss
+    def loss(x, y):
+        seen.append((x.dtype, y.dtype, th.is_autocast_enabled("cpu")))
+        return (x @ y.T).sum()
+
+    x, y = th.randn(3, 4), th.randn(3, 4)
+    plain = loss(x, y)
+    with autocast("cpu", True):
+        assert (x @ y.T).dtype == th.bfloat16  # what autocast does to a bare product
+        casted = loss(x.bfloat16(), y)
+    assert seen == [(th.float32, th.float32, False), (th.float32, th.float32, False)]
+    assert casted.dtype == th.float32 and casted.item() == pytest.approx(plain.item(), abs=0.05)  # x rounded to bf16
+    # Gradients reach a bfloat16 input through the cast.
+    xb = x.bfloat16().requires_grad_(True)
+    loss(xb, y).backward()
+    assert xb.grad.dtype == th.bfloat16
+    with autocast("cpu", False):
+        assert not th.is_autocast_enabled("cpu")
+
+
+def test_dbc_losses_under_autocast_are_float32():
+    z = th.randn(8, 5, requires_grad=True)
+    mu, sigma = th.randn(8, 5), th.rand(8, 5) + 0.1
+    r = th.rand(8, 1)
+    perm = th.randperm(8)
+    with autocast("cpu", True):
+        loss = bisimulation_loss(z.bfloat16(), z[perm], r, r[perm], mu.bfloat16(), sigma, mu[perm], sigma[perm], 0.99)
+    assert loss.dtype == th.float32
+    assert th.isfinite(loss)
+
+
+@needs_bf16
+@pytest.mark.parametrize("update_order", ["fused", "sequential"])
+@pytest.mark.parametrize(
+    ("algo", "kwargs"),
+    [
+        (DBCSAC, {}),
+        (DBCSAC, {"bisim_distance": "mico", "transition_model": "ensemble", "ensemble_size": 2}),
+        (ReconstructionSAC, {}),
+        (ContrastiveSAC, {}),
+        (CastroBisimSAC, {"psi_hidden": 16}),
+    ],
+)
+def test_bf16_training_keeps_float32_state_and_finite_losses(algo, kwargs, update_order):
+    model = algo("CnnPolicy", image_env(), **tiny(precision="bf16", update_order=update_order, **kwargs))
+    model.learn(60)
+    assert model._n_updates == 40
+    logged = {k: v for k, v in model.logger.name_to_value.items() if k.startswith("train/")}
+    assert logged and all(np.isfinite(v) for v in logged.values()), logged
+    for p in model.policy.parameters():
+        assert p.dtype == th.float32 and th.isfinite(p).all()
+    for optimizer in (model.actor.optimizer, model.critic.optimizer, model.policy.encoder_optimizer):
+        for state in optimizer.state.values():
+            assert all(v.dtype == th.float32 for v in state.values() if isinstance(v, th.Tensor) and v.ndim > 0)
+
+
+@needs_bf16
+def test_bf16_gradient_routing_is_unchanged():
+    model = DBCSAC("CnnPolicy", image_env(), **tiny(precision="bf16", learning_starts=32))
+    model.learn(32)
+    data = model.replay_buffer.sample(16)
+    with autocast(model.device, True):
+        h = model.policy.encoder.trunk(model.policy.preprocess(data.observations))
+        assert h.dtype == th.bfloat16  # the convolutions do run in bfloat16
+        encoder, critic = snapshot(model.policy.encoder), snapshot(model.critic)
+        model._update_actor_and_alpha(h.detach())
+    assert all(th.equal(encoder[n], p) for n, p in model.policy.encoder.named_parameters())  # the actor never trains it
+    assert all(th.equal(critic[n], p) for n, p in model.critic.named_parameters())
+    before = snapshot(model.policy.encoder)
+    model.train(gradient_steps=1, batch_size=16)  # the critic and bisimulation losses do
+    assert all(not th.equal(before[n], p) for n, p in model.policy.encoder.named_parameters())
+
+
+@needs_bf16
+def test_save_and_load_across_precisions(tmp_path, monkeypatch):
+    model = DBCSAC("CnnPolicy", image_env(), **tiny(precision="bf16")).learn(40)
+    env = image_env()
+    env.reset(seed=1)
+    obs = np.stack([env.step(env.action_space.sample())[0] for _ in range(4)])
+    actions, _ = model.predict(obs, deterministic=True)  # predict runs in float32
+    model.save(tmp_path / "bf16.zip")
+    as_float32 = DBCSAC.load(tmp_path / "bf16.zip", env=image_env(), precision="float32")
+    assert as_float32.precision == "float32"
+    np.testing.assert_array_equal(as_float32.predict(obs, deterministic=True)[0], actions)
+    as_float32.learn(10, reset_num_timesteps=False)
+    as_float32.save(tmp_path / "float32.zip")
+    again = DBCSAC.load(tmp_path / "float32.zip", env=image_env(), precision="bf16")
+    again.learn(10, reset_num_timesteps=False)
+    assert again._n_updates == 40
+
+    # A bf16 model loaded on a machine without native bfloat16 still predicts; training says what to change.
+    for name in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"):
+        monkeypatch.setattr(th.cpu, name, lambda: False, raising=False)
+    loaded = DBCSAC.load(tmp_path / "bf16.zip", env=image_env())
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], actions)
+    with pytest.raises(ValueError, match="precision='bf16' needs native bfloat16"):
+        loaded.learn(10, reset_num_timesteps=False)
+    loaded.precision = "float32"
+    loaded.learn(10, reset_num_timesteps=False)
+
+
+def test_module_lists_precisions():
+    assert precision.PRECISIONS == ("float32", "bf16", "auto")
