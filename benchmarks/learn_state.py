@@ -8,6 +8,10 @@ Linear + LayerNorm + tanh latent head) except for the MLP widths, which default 
 SB3's defaults. After training, each model is evaluated with the deterministic policy on a fresh environment. The
 target: DBCSAC's mean return over the seeds within 15% of SAC's (or better).
 
+``--algos dbc dbc_bf16`` compares DBCSAC in float32 with DBCSAC under ``precision="bf16"`` (bfloat16 mixed
+precision; needs a CPU with AMX or AVX512-BF16): the summary then says whether their mean returns are within one
+standard error of each other (the difference against ``sqrt(se_a^2 + se_b^2)``).
+
 Run: ``python benchmarks/learn_state.py`` (3 seeds x 20k steps each, about 6 minutes per DBCSAC run and 5 per SAC
 run on an idle 2-core machine; ``--seeds 0`` for one seed, ``--quick`` for a smoke run). Prints one line per run and
 a summary.
@@ -16,7 +20,7 @@ a summary.
 import argparse
 import copy
 import json
-import statistics
+import math
 import time
 
 import torch as th
@@ -24,6 +28,9 @@ from stable_baselines3 import SAC
 from stable_baselines3.common.evaluation import evaluate_policy
 
 from sb3_dbc import DBCSAC, make_dmc_env
+from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
+
+LABELS = {"dbc": "DBCSAC", "dbc_bf16": "DBCSAC bf16", "sac": "SB3 SAC"}
 
 
 def make_env(seed: int, action_repeat: int):
@@ -32,8 +39,10 @@ def make_env(seed: int, action_repeat: int):
 
 def run(algo: str, seed: int, steps: int, eval_episodes: int, action_repeat: int, dbc_kwargs: dict, verbose: int) -> dict:
     env = make_env(seed, action_repeat)
-    if algo == "dbc":
-        model = DBCSAC("MlpPolicy", env, seed=seed, verbose=verbose, **copy.deepcopy(dbc_kwargs))  # SB3 edits policy_kwargs
+    if algo in ("dbc", "dbc_bf16"):
+        precision = "bf16" if algo == "dbc_bf16" else "float32"
+        kwargs = {**copy.deepcopy(dbc_kwargs), "precision": precision}  # a copy: SB3 edits policy_kwargs
+        model = DBCSAC("MlpPolicy", env, seed=seed, verbose=verbose, **kwargs)
     else:
         model = SAC("MlpPolicy", env, seed=seed, verbose=verbose)
     start = time.perf_counter()
@@ -56,7 +65,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20_000, help="agent steps (each = action_repeat env steps)")
     parser.add_argument("--action-repeat", type=int, default=4)
     parser.add_argument("--eval-episodes", type=int, default=10)
-    parser.add_argument("--algos", nargs="+", default=["dbc", "sac"], choices=["dbc", "sac"])
+    parser.add_argument("--algos", nargs="+", default=["dbc", "sac"], choices=list(LABELS))
     parser.add_argument(
         "--dbc-kwargs",
         type=json.loads,
@@ -84,22 +93,31 @@ def main() -> None:
                 flush=True,
             )
 
-    means = {
-        algo: statistics.mean(r["return"] for r in results if r["algo"] == algo)
+    stats = {
+        algo: mean_and_sem([r["return"] for r in results if r["algo"] == algo])
         for algo in args.algos
         if any(r["algo"] == algo for r in results)
     }
     print(f"cartpole-swingup from states, action repeat {args.action_repeat}, {args.steps} agent steps, seeds {args.seeds}")
     print(f"  DBCSAC arguments (beyond its defaults): {args.dbc_kwargs}")
-    for algo, mean in means.items():
-        print(f"  {'DBCSAC' if algo == 'dbc' else 'SB3 SAC'} mean return: {mean:.1f}")
-    if len(means) == 2 and means["sac"] > 0:
-        ratio = means["dbc"] / means["sac"]
+    for algo, (mean, sem) in stats.items():
+        minutes = sum(r["seconds"] for r in results if r["algo"] == algo) / 60 / len(args.seeds)
+        print(f"  {LABELS[algo]} mean return: {format_mean_sem(mean, sem)} (standard error), {minutes:.1f} min per run")
+    if "dbc" in stats and "sac" in stats and stats["sac"][0] > 0:
+        ratio = stats["dbc"][0] / stats["sac"][0]
         verdict = "within 15% of SAC or better" if ratio >= 0.85 else "more than 15% below SAC"
         print(f"  DBCSAC / SAC: {ratio:.3f} ({verdict})")
+    if "dbc" in stats and "dbc_bf16" in stats:
+        (mean_a, se_a), (mean_b, se_b) = stats["dbc"], stats["dbc_bf16"]
+        se_diff = math.sqrt(se_a**2 + se_b**2)
+        verdict = "within" if abs(mean_b - mean_a) <= se_diff else "NOT within"
+        print(
+            f"  DBCSAC bf16 / float32: {mean_b / mean_a:.3f}; difference {mean_b - mean_a:+.1f}, standard error of the "
+            f"difference {se_diff:.1f}: {verdict} one standard error"
+        )
     if args.json:
         with open(args.json, "w") as f:
-            json.dump({"args": vars(args), "results": results, "means": means}, f, indent=2)
+            json.dump({"args": vars(args), "results": results, "mean_and_sem": stats}, f, indent=2)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,8 @@ objective differs:
 - ``sac``: :class:`sb3_dbc.EncoderSAC` (the paper's "SAC" baseline: the critic alone trains the encoder);
 - ``reconstruction``: :class:`sb3_dbc.ReconstructionSAC` (the paper's autoencoder baseline);
 - ``dbcsac_robust`` (not run by default): DBCSAC with the robust-DBC guards of ``zoo_configs/dbcsac_robust.yml``
-  (intrinsic reward from the dynamics model's error, max-norm projection of the latents).
+  (intrinsic reward from the dynamics model's error, max-norm projection of the latents);
+- ``dbcsac_bf16`` (not run by default): DBCSAC with ``precision="bf16"`` (``benchmarks/precision_parity.py``).
 """
 
 from __future__ import annotations
@@ -29,15 +30,25 @@ from typing import Any
 
 from sb3_dbc.common.checks import check_choice, check_int
 
-METHOD_CLASSES = {"dbcsac": "DBCSAC", "sac": "EncoderSAC", "reconstruction": "ReconstructionSAC", "dbcsac_robust": "DBCSAC"}
+METHOD_CLASSES = {
+    "dbcsac": "DBCSAC",
+    "sac": "EncoderSAC",
+    "reconstruction": "ReconstructionSAC",
+    "dbcsac_robust": "DBCSAC",
+    "dbcsac_bf16": "DBCSAC",
+}
 METHOD_LABELS = {
     "dbcsac": "DBCSAC",
     "sac": "SAC (same encoder)",
     "reconstruction": "reconstruction",
     "dbcsac_robust": "DBCSAC, robust guards",
+    "dbcsac_bf16": "DBCSAC, bf16 mixed precision",
 }
 #: Constructor arguments of a method beyond its class's defaults (the values of zoo_configs/dbcsac_robust.yml).
-METHOD_KWARGS: dict[str, dict[str, Any]] = {"dbcsac_robust": {"intrinsic_reward_coef": 0.1, "latent_max_norm": 100.0}}
+METHOD_KWARGS: dict[str, dict[str, Any]] = {
+    "dbcsac_robust": {"intrinsic_reward_coef": 0.1, "latent_max_norm": 100.0},
+    "dbcsac_bf16": {"precision": "bf16"},
+}
 #: The methods a sweep runs unless told otherwise: the paper's comparison.
 DEFAULT_METHODS = ("dbcsac", "sac", "reconstruction")
 
