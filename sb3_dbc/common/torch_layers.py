@@ -60,6 +60,15 @@ class SplitFeaturesExtractor(BaseFeaturesExtractor):
         return self.head(self.trunk(observations))
 
 
+class _ReLU(nn.Module):
+    """ReLU in place on float32 maps (a conv's backward does not need its output, so overwriting it saves one large
+    tensor per layer); out of place on bfloat16 ones, where PyTorch's in-place CPU kernel is the slower one (3.7 vs
+    2.9 ms on a 128x32x41x41 map, measured on our 2-core CPU)."""
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return x.relu_() if x.dtype == th.float32 else th.relu(x)
+
+
 class _ConvTrunk(nn.Module):
     """Conv(C -> F, 3x3, stride 2) then ``num_layers - 1`` x Conv(F -> F, 3x3, stride 1), ReLU after each, flattened.
 
@@ -71,10 +80,9 @@ class _ConvTrunk(nn.Module):
 
     def __init__(self, n_channels: int, num_filters: int, num_layers: int, channels_last: bool) -> None:
         super().__init__()
-        # In-place ReLUs: a conv's backward does not need its output, so overwriting it saves one large tensor per layer.
-        layers: list[nn.Module] = [nn.Conv2d(n_channels, num_filters, 3, stride=2), nn.ReLU(inplace=True)]
+        layers: list[nn.Module] = [nn.Conv2d(n_channels, num_filters, 3, stride=2), _ReLU()]
         for _ in range(num_layers - 1):
-            layers += [nn.Conv2d(num_filters, num_filters, 3, stride=1), nn.ReLU(inplace=True)]
+            layers += [nn.Conv2d(num_filters, num_filters, 3, stride=1), _ReLU()]
         self.convs = nn.Sequential(*layers)
         self.channels_last = channels_last
         if channels_last:

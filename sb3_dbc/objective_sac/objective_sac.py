@@ -230,6 +230,7 @@ class ObjectiveSAC(SAC):
                 "or an AuxiliaryObjective subclass>"
             )
         self._maybe_use_frame_stack_buffer()
+        self._input_dtype = th.float32  # bfloat16 inside a bf16 train() call
         objective_kwargs = self._objective_kwargs()
         if "discount" in inspect.signature(self.objective.__init__).parameters:
             objective_kwargs.setdefault("discount", self.gamma)
@@ -327,6 +328,7 @@ class ObjectiveSAC(SAC):
         self._update_learning_rates()
         logs: dict[str, list[th.Tensor]] = defaultdict(list)
         bf16 = uses_bf16(self.precision, self.device)
+        self._input_dtype = th.bfloat16 if bf16 else th.float32
         for _ in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             with autocast(self.device, bf16):  # forward passes in bfloat16; weights, gradients, losses in float32
@@ -345,8 +347,8 @@ class ObjectiveSAC(SAC):
             self.actor.reset_noise()
         ent_coef = th.exp(self.log_ent_coef.detach()) if self.ent_coef_optimizer is not None else self.ent_coef_tensor
         encoder = self.policy.encoder
-        obs = self.policy.preprocess(data.observations)
-        next_obs = self.policy.preprocess(data.next_observations)
+        obs = self.policy.preprocess(data.observations, self._input_dtype)
+        next_obs = self.policy.preprocess(data.next_observations, self._input_dtype)
 
         # Encode next observations without gradient: the online trunk (the actor's next action, the transition
         # target) and the target encoder (the target Q heads).
@@ -499,7 +501,7 @@ class ObjectiveSAC(SAC):
         )
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_lr_schedules"]
+        return [*super()._excluded_save_params(), "_lr_schedules", "_input_dtype"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, torch_variables = super()._get_torch_save_params()

@@ -234,12 +234,17 @@ class DBCPolicy(SACPolicy):
 
     # --- Pieces ObjectiveSAC.train() composes, so each batch goes through the conv trunk once ---
 
-    def preprocess(self, obs: th.Tensor) -> th.Tensor:
-        """SB3's preprocessing (uint8 images -> floats in [0, 1]), in the conv trunk's memory layout."""
+    def preprocess(self, obs: th.Tensor, dtype: th.dtype = th.float32) -> th.Tensor:
+        """SB3's preprocessing (uint8 images -> floats in [0, 1]), in the conv trunk's memory layout.
+
+        :param obs: a batch of observations
+        :param dtype: the float type of preprocessed images (bfloat16 under bf16 autocast: the convolutions' input
+            type, so the batch is converted once; uint8 values are exact in bfloat16)
+        """
         if obs.ndim == 4 and getattr(self.encoder.trunk, "channels_last", False):
             obs = obs.contiguous(memory_format=th.channels_last)  # convert the uint8 batch: 4x less memory traffic
         if self.normalize_images and is_image_space(self.observation_space):
-            return obs.float().div_(255.0)  # preprocess_obs's obs.float() / 255.0, without a second large tensor
+            return obs.to(dtype).div_(255.0)  # preprocess_obs's obs.float() / 255.0, without a second large tensor
         return preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images)  # type: ignore[return-value]
 
     @staticmethod

@@ -73,7 +73,7 @@ class ReconstructionObjective(AuxiliaryObjective):
         if batch.observations is None:
             raise ValueError("ReconstructionObjective needs the observations in the LatentBatch (observations=None)")
         z = batch.z
-        target = batch.observations
+        target = batch.observations.float()  # bfloat16 images under bf16 autocast (uint8 / 255, rounded to 8 bits)
         target = target - self.image_offset if self.is_image else target.reshape(target.shape[0], -1)
         reconstruction = self.decoder(z).float()  # float32 under bf16 autocast, for the loss
         if reconstruction.shape != target.shape:
