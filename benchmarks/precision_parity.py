@@ -1,9 +1,10 @@
 """Does bfloat16 mixed precision learn like float32? DBCSAC ``precision="bf16"`` vs ``"float32"`` from pixels.
 
-1. **Losses over the first updates** (one seed): the same DBCSAC in both precisions, updated side by side on the
-   same batches and random draws (the float32 model collects the data), logs the bisimulation, transition and critic
-   losses of every update; printed as means over blocks of updates, with the ratio of the bf16 losses to the
-   float32 ones and the correlation of the per-update values.
+1. **Losses over the first updates** (one seed): the same DBCSAC in float32, in bf16, and in float32 from weights
+   perturbed by one part in a million (the yardstick: how far float32 drifts from rounding-size differences alone),
+   updated side by side on the same batches and random draws (the float32 model collects the data); the
+   bisimulation, transition and critic losses of every update, as means over blocks of updates, and per update the
+   correlation with float32 and the mean absolute difference relative to float32's mean absolute value.
 2. **Final returns** (``--seeds``, default 3): cartpole-swingup from 32x32 pixels, no distractor, action repeat 8,
    4000 agent steps, the CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.sweep` (the pixel setting of
    ``benchmarks/distractor_control.py``), 10-episode deterministic evaluation. Prints each precision's mean and
@@ -37,7 +38,11 @@ ENV_KWARGS = {"action_repeat": 8, "render_quality": "fast", "distractor": "none"
 
 
 def track_losses(updates: int, seed: int, image_size: int, block: int) -> str:
-    """Train float32 and bf16 DBCSAC side by side on the same batches; return the loss table."""
+    """Update float32, bf16 and perturbed-float32 DBCSAC side by side on the same batches; return the loss tables.
+
+    The perturbed float32 model starts from the float32 weights times ``1 + 1e-6 * noise``: how far two float32
+    trainings drift apart from a difference of rounding size is the yardstick for the bf16 run's drift.
+    """
     import copy
 
     import torch as th
@@ -47,43 +52,51 @@ def track_losses(updates: int, seed: int, image_size: int, block: int) -> str:
 
     th.set_num_threads(2)
     models = {}
-    for precision in ("float32", "bf16"):
+    for name, precision in (("float32", "float32"), ("bf16", "bf16"), ("float32 perturbed", "float32")):
         env = make_dmc_env("cartpole", "swingup", image_size=image_size, seed=seed, **ENV_KWARGS)
         kwargs = copy.deepcopy(CPU_MODEL_KWARGS)
-        models[precision] = DBCSAC("CnnPolicy", env, seed=seed, buffer_size=updates + 1000, precision=precision, **kwargs)
-    # The float32 model collects the data (one environment step per update); both then update on the same batch and
-    # the same random draws (permutation, reparameterisation), so the losses differ by precision alone.
-    reference, other = models["float32"], models["bf16"]
+        models[name] = DBCSAC("CnnPolicy", env, seed=seed, buffer_size=updates + 1000, precision=precision, **kwargs)
+    generator = th.Generator().manual_seed(seed)
+    with th.no_grad():
+        for p in models["float32 perturbed"].policy.parameters():
+            p.mul_(1 + 1e-6 * th.randn(p.shape, generator=generator))
+    # The float32 model collects the data (one environment step per update); all then update on the same batch and
+    # the same random draws (permutation, reparameterisation), so the losses differ by arithmetic alone.
+    reference = models["float32"]
     reference.learn(reference.learning_starts)
     reference.gradient_steps = 0  # learn() below only collects; the updates are made here
-    other.replay_buffer = reference.replay_buffer
-    other.set_logger(configure(folder=None, format_strings=[]))
-    losses: dict[str, dict[str, list[float]]] = {p: {k: [] for k in LOSS_KEYS} for p in models}
+    for model in models.values():
+        if model is not reference:
+            model.replay_buffer = reference.replay_buffer
+            model.set_logger(configure(folder=None, format_strings=[]))
+    losses: dict[str, dict[str, list[float]]] = {name: {k: [] for k in LOSS_KEYS} for name in models}
     for _ in range(updates):
         reference.learn(1, reset_num_timesteps=False)
         state = th.random.get_rng_state(), np.random.get_state()
-        reference.train(gradient_steps=1, batch_size=reference.batch_size)
-        th.random.set_rng_state(state[0])
-        np.random.set_state(state[1])
-        other.train(gradient_steps=1, batch_size=other.batch_size)
-        for precision, model in models.items():
+        for model in models.values():
+            th.random.set_rng_state(state[0])
+            np.random.set_state(state[1])
+            model.train(gradient_steps=1, batch_size=model.batch_size)
+        for name, model in models.items():
             for key in LOSS_KEYS:
-                losses[precision][key].append(model.logger.name_to_value[f"train/{key}"])
+                losses[name][key].append(model.logger.name_to_value[f"train/{key}"])
     lines = [f"Losses over the first {updates} updates (seed {seed}), means over blocks of {block} updates:", ""]
-    lines.append("| updates | " + " | ".join(f"{k} f32 | {k} bf16 | ratio" for k in LOSS_KEYS) + " |")
-    lines.append("|---" * (1 + 3 * len(LOSS_KEYS)) + "|")
+    header = " | ".join(f"{k} f32 | bf16 | f32 perturbed" for k in LOSS_KEYS)
+    lines += [f"| updates | {header} |", "|---" * (1 + 3 * len(LOSS_KEYS)) + "|"]
     for start in range(0, updates, block):
-        cells = []
-        for key in LOSS_KEYS:
-            a = float(np.mean(losses["float32"][key][start : start + block]))
-            b = float(np.mean(losses["bf16"][key][start : start + block]))
-            cells.append(f"{a:.4f} | {b:.4f} | {b / a if a else math.nan:.3f}")
+        cells = [
+            " | ".join(f"{np.mean(losses[name][key][start : start + block]):.4f}" for name in models) for key in LOSS_KEYS
+        ]
         lines.append(f"| {start}-{min(start + block, updates) - 1} | " + " | ".join(cells) + " |")
-    corr = {key: float(np.corrcoef(losses["float32"][key], losses["bf16"][key])[0, 1]) for key in LOSS_KEYS if updates > 2}
     lines.append("")
-    lines.append(
-        "Correlation of the per-update losses, float32 vs bf16: " + ", ".join(f"{k} {v:.3f}" for k, v in corr.items())
-    )
+    for other in ("bf16", "float32 perturbed"):
+        stats = []
+        for key in LOSS_KEYS:
+            a, b = np.asarray(losses["float32"][key]), np.asarray(losses[other][key])
+            corr = float(np.corrcoef(a, b)[0, 1]) if updates > 2 else math.nan
+            gap = float(np.mean(np.abs(b - a)) / np.mean(np.abs(a)))
+            stats.append(f"{key} correlation {corr:.3f}, mean |difference| / mean |float32| {gap:.3f}")
+        lines.append(f"{other} vs float32, per update: " + "; ".join(stats))
     return "\n".join(lines)
 
 

@@ -20,7 +20,7 @@ from stable_baselines3.common.utils import FloatSchedule, get_device, polyak_upd
 from torch.nn import functional as F
 
 from sb3_dbc.buffers import FrameStackReplayBuffer, frame_stack_from_env
-from sb3_dbc.common.precision import autocast, check_precision, uses_bf16
+from sb3_dbc.common.precision import autocast, check_precision, uses_bf16, without_autocast
 from sb3_dbc.objective_sac.arguments import OBJECTIVES, check_arguments, choose_objective, refuse_unknown_arguments
 from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy
 from sb3_dbc.objectives import AuxiliaryObjective, LatentBatch
@@ -354,25 +354,26 @@ class ObjectiveSAC(SAC):
         # target) and the target encoder (the target Q heads).
         with th.no_grad():
             next_h = encoder.trunk(next_obs)
-            target_next_z = self.policy.target_encoder(next_obs).float()
+            target = self.policy.target_encoder
+            target_next_z = self.policy.latent(target, target.trunk(next_obs))
             target_q = self._soft_td_target(data, next_h, target_next_z, ent_coef, discounts)
         h = encoder.trunk(obs)  # (B, trunk_dim), with gradient: the only conv pass over obs in "fused" order
-        z = encoder.head(h).float()  # float32 under bf16 autocast: every loss reads float32 latents
+        z = self.policy.latent(encoder, h)
         critic_loss = self._critic_loss(z, data.actions, target_q)
 
         if self.update_order == "fused":
             with th.no_grad():
-                next_z = encoder.head(next_h).float()
-            aux = self.policy.aux_objective(self._latent_batch(data, obs, z, next_z, target_next_z, discounts))
+                next_z = self.policy.latent(encoder, next_h)
+            aux = self._objective_step(self._latent_batch(data, obs, z, next_z, target_next_z, discounts))
             self._critic_and_encoder_steps(critic_loss, aux["loss"])
         else:
             self._step(critic_loss, [self.critic.optimizer])
             # The authors re-encode after the critic step: obs with gradient, next_obs as the transition target.
             h = encoder.trunk(obs)
             with th.no_grad():
-                next_z = encoder(next_obs).float()
-            z_after = encoder.head(h).float()
-            aux = self.policy.aux_objective(self._latent_batch(data, obs, z_after, next_z, target_next_z, discounts))
+                next_z = self.policy.latent(encoder, encoder.trunk(next_obs))
+            z_after = self.policy.latent(encoder, h)
+            aux = self._objective_step(self._latent_batch(data, obs, z_after, next_z, target_next_z, discounts))
             self._step(aux["loss"], [self.policy.encoder_optimizer, self.policy.aux_optimizer])
 
         metrics = {key: value for key, value in aux.items() if key != "loss"}
@@ -403,6 +404,14 @@ class ObjectiveSAC(SAC):
         # SB3's 0.5 * sum of MSEs (the authors sum without 0.5: a constant factor that Adam removes).
         current_q = self.policy.q_values(self.critic, z, actions)  # (B, n_critics)
         return 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))  # type: ignore[return-value]
+
+    def _objective_step(self, batch: LatentBatch) -> dict[str, th.Tensor]:
+        """The objective's losses, in float32 under bf16 autocast unless the objective allows autocast."""
+        objective = self.policy.aux_objective
+        if self._input_dtype == th.float32 or objective.bf16_autocast:
+            return objective(batch)
+        with without_autocast(self.device):
+            return objective(batch)
 
     def _latent_batch(self, data, obs, z, next_z, target_next_z, discounts) -> LatentBatch:
         return LatentBatch(z, next_z, target_next_z, data.actions, data.rewards, data.dones, discounts, observations=obs)
@@ -451,7 +460,7 @@ class ObjectiveSAC(SAC):
         actions_pi, log_prob = self.actor.action_log_prob_from_trunk(h)
         log_prob = log_prob.reshape(-1, 1)
         with th.no_grad():
-            z = self.policy.encoder.head(h)  # the critic's latent, as in critic(obs, pi, detach_encoder=True)
+            z = self.policy.latent(self.policy.encoder, h)  # the critic's latent, as in critic(obs, pi, detach_encoder=True)
         # Gradient to the actions only: the critic's weights need none here.
         self.critic.requires_grad_(False)
         try:

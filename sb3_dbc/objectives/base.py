@@ -59,6 +59,9 @@ class AuxiliaryObjective(nn.Module, ABC):
     min_batch_size: ClassVar[int] = 1
     #: False for an objective whose loss never has a gradient (the encoder and objective optimizers never step).
     trains_encoder: ClassVar[bool] = True
+    #: Under ``precision="bf16"``: True lets :meth:`forward` run under bfloat16 autocast (its networks' outputs are then
+    #: bfloat16); False (default) runs it in float32, which small networks whose outputs enter a loss need.
+    bf16_autocast: ClassVar[bool] = False
 
     def __init__(self, latent_dim: int, action_space: spaces.Box, observation_space: spaces.Space | None = None) -> None:
         super().__init__()

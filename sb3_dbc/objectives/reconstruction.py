@@ -44,6 +44,8 @@ class ReconstructionObjective(AuxiliaryObjective):
     :param hidden_dim: hidden width of the vector decoder
     """
 
+    bf16_autocast = True  # the decoder's deconvolutions are its cost; the loss casts its output back to float32
+
     def __init__(
         self,
         latent_dim: int,
