@@ -1,15 +1,14 @@
 """bfloat16 mixed precision for the gradient step: hardware detection, the autocast context, float32 losses.
 
-Under ``precision="bf16"`` the forward passes of a gradient step run inside ``torch.autocast(dtype=torch.bfloat16)``:
-convolutions and matrix products compute in bfloat16 (AMX / AVX512-BF16 on a CPU, tensor cores on a GPU), while the
-weights, their gradients and the optimizer states stay float32. Every loss is computed in float32:
+Under ``precision="bf16"`` the convolutions of the gradient step (the conv trunk, most of an update's arithmetic on
+pixels) run inside ``torch.autocast(dtype=torch.bfloat16)``: AMX / AVX512-BF16 on a CPU, tensor cores on a GPU.
+Their features come back as float32, and everything after them (the latent heads, the actor and critic MLPs, the
+objectives and every loss) runs in float32, as do the weights, their gradients and the optimizer states. An
+objective may let its own forward run under autocast (``AuxiliaryObjective.bf16_autocast``, the reconstruction
+decoder's deconvolutions); loss functions decorated with :func:`float32_loss` then still compute in float32.
 
-- the output layers whose values enter a loss run in float32 (:func:`in_float32`: the Q heads' last layer, the
-  actor's mean and log-std layers), and the encoder's latent is cast back to float32;
-- the auxiliary objective runs in float32 unless it allows autocast (``AuxiliaryObjective.bf16_autocast``): the
-  dynamics model's Gaussian NLL needs float32 means;
-- the loss functions decorated with :func:`float32_loss` run with autocast off on float32 inputs (the W2 square
-  root, the Gaussian NLL, TD targets, log-probabilities, the entropy coefficient's loss).
+Autocast over the whole gradient step (MLPs and output layers included) was measured first and learned worse from
+pixels (``docs/precision.md``); the convolutions alone keep most of the speed.
 """
 
 from __future__ import annotations
@@ -68,11 +67,6 @@ def autocast(device: th.device | str, enabled: bool) -> contextlib.AbstractConte
     return th.autocast(device_type=th.device(device).type, dtype=th.bfloat16)
 
 
-def without_autocast(device: th.device | str) -> contextlib.AbstractContextManager:
-    """A region where autocast is off (float32 computations inside a bf16 gradient step)."""
-    return th.autocast(device_type=th.device(device).type, enabled=False)
-
-
 def _autocast_on(device_type: str) -> bool:
     try:
         return th.is_autocast_enabled(device_type)
@@ -102,9 +96,3 @@ def float32_loss(fn: F) -> F:
             return fn(*(_to_float32(a) for a in args), **{k: _to_float32(v) for k, v in kwargs.items()})
 
     return wrapper  # type: ignore[return-value]
-
-
-def in_float32(fn: Callable[..., th.Tensor], *args: Any) -> th.Tensor:
-    """``fn(*args)`` in float32 (see :func:`float32_loss`): for the output layers whose values enter a loss, e.g. a
-    Q head, whose bfloat16 rounding (8 bits: 0.4 at a value of 100) would be a TD error of its own."""
-    return float32_loss(fn)(*args)

@@ -20,7 +20,7 @@ from stable_baselines3.common.utils import FloatSchedule, get_device, polyak_upd
 from torch.nn import functional as F
 
 from sb3_dbc.buffers import FrameStackReplayBuffer, frame_stack_from_env
-from sb3_dbc.common.precision import autocast, check_precision, uses_bf16, without_autocast
+from sb3_dbc.common.precision import autocast, check_precision, uses_bf16
 from sb3_dbc.objective_sac.arguments import OBJECTIVES, check_arguments, choose_objective, refuse_unknown_arguments
 from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy
 from sb3_dbc.objectives import AuxiliaryObjective, LatentBatch
@@ -97,9 +97,10 @@ class ObjectiveSAC(SAC):
     :param dynamics_weight_decay: weight decay of the objective's optimizer (the other optimizers take
         ``weight_decay`` from ``policy_kwargs['optimizer_kwargs']`` if given)
     :param update_order: ``"fused"`` (one conv pass per batch) or ``"sequential"`` (the DBC authors' evaluation order)
-    :param precision: ``"float32"``, ``"bf16"`` (the gradient step's forward passes under bfloat16 autocast, with
-        float32 weights, optimizer states and losses; refused where the device has no native bfloat16) or ``"auto"``
-        (bf16 where the device supports it, else float32); ``predict`` and evaluation always run in float32
+    :param precision: ``"float32"``, ``"bf16"`` (the gradient step's convolutions under bfloat16 autocast; their
+        features, every other layer, the losses, weights and optimizer states in float32; refused where the device
+        has no native bfloat16) or ``"auto"`` (bf16 where the device supports it, else float32); ``predict`` and
+        evaluation always run in float32
     :param stats_window_size: rollout logging window
     :param tensorboard_log: tensorboard log folder
     :param policy_kwargs: policy keyword arguments (``net_arch``, ``features_extractor_kwargs``, ``log_std_bounds``, ...)
@@ -327,13 +328,10 @@ class ObjectiveSAC(SAC):
         self.policy.set_training_mode(True)
         self._update_learning_rates()
         logs: dict[str, list[th.Tensor]] = defaultdict(list)
-        bf16 = uses_bf16(self.precision, self.device)
-        self._input_dtype = th.bfloat16 if bf16 else th.float32
+        self._input_dtype = th.bfloat16 if uses_bf16(self.precision, self.device) else th.float32
         for _ in range(gradient_steps):
             replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            with autocast(self.device, bf16):  # forward passes in bfloat16; weights, gradients, losses in float32
-                step_metrics = self._gradient_step(replay_data)
-            for key, value in step_metrics.items():
+            for key, value in self._gradient_step(replay_data).items():
                 logs[key].append(value)
             self._n_updates += 1  # the global counter behind the actor and target schedules
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -353,26 +351,26 @@ class ObjectiveSAC(SAC):
         # Encode next observations without gradient: the online trunk (the actor's next action, the transition
         # target) and the target encoder (the target Q heads).
         with th.no_grad():
-            next_h = encoder.trunk(next_obs)
+            next_h = self._trunk(encoder, next_obs)
             target = self.policy.target_encoder
-            target_next_z = self.policy.latent(target, target.trunk(next_obs))
+            target_next_z = target.head(self._trunk(target, next_obs))
             target_q = self._soft_td_target(data, next_h, target_next_z, ent_coef, discounts)
-        h = encoder.trunk(obs)  # (B, trunk_dim), with gradient: the only conv pass over obs in "fused" order
-        z = self.policy.latent(encoder, h)
+        h = self._trunk(encoder, obs)  # (B, trunk_dim), with gradient: the only conv pass over obs in "fused" order
+        z = encoder.head(h)
         critic_loss = self._critic_loss(z, data.actions, target_q)
 
         if self.update_order == "fused":
             with th.no_grad():
-                next_z = self.policy.latent(encoder, next_h)
+                next_z = encoder.head(next_h)
             aux = self._objective_step(self._latent_batch(data, obs, z, next_z, target_next_z, discounts))
             self._critic_and_encoder_steps(critic_loss, aux["loss"])
         else:
             self._step(critic_loss, [self.critic.optimizer])
             # The authors re-encode after the critic step: obs with gradient, next_obs as the transition target.
-            h = encoder.trunk(obs)
+            h = self._trunk(encoder, obs)
             with th.no_grad():
-                next_z = self.policy.latent(encoder, encoder.trunk(next_obs))
-            z_after = self.policy.latent(encoder, h)
+                next_z = encoder.head(self._trunk(encoder, next_obs))
+            z_after = encoder.head(h)
             aux = self._objective_step(self._latent_batch(data, obs, z_after, next_z, target_next_z, discounts))
             self._step(aux["loss"], [self.policy.encoder_optimizer, self.policy.aux_optimizer])
 
@@ -383,7 +381,7 @@ class ObjectiveSAC(SAC):
         if step % self.actor_update_freq == 0:
             if self.update_order == "sequential":
                 with th.no_grad():
-                    h = encoder.trunk(obs)  # the authors' actor sees the convs after the encoder step
+                    h = self._trunk(encoder, obs)  # the authors' actor sees the convs after the encoder step
             metrics.update(self._update_actor_and_alpha(h.detach()))
         if step % self.target_update_interval == 0:
             self._update_targets()
@@ -405,12 +403,21 @@ class ObjectiveSAC(SAC):
         current_q = self.policy.q_values(self.critic, z, actions)  # (B, n_critics)
         return 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))  # type: ignore[return-value]
 
+    def _trunk(self, encoder: Any, observations: th.Tensor) -> th.Tensor:
+        """The conv trunk's features, float32. With ``precision="bf16"`` the convolutions (most of an update's
+        arithmetic) run under bfloat16 autocast; everything after them (heads, MLPs, losses) runs in float32."""
+        if self._input_dtype == th.float32:
+            return encoder.trunk(observations)
+        with autocast(self.device, True):
+            return encoder.trunk(observations).float()
+
     def _objective_step(self, batch: LatentBatch) -> dict[str, th.Tensor]:
-        """The objective's losses, in float32 under bf16 autocast unless the objective allows autocast."""
+        """The objective's losses; under ``precision="bf16"``, its forward runs under bfloat16 autocast only if the
+        objective allows it (``bf16_autocast``, e.g. the reconstruction decoder's deconvolutions)."""
         objective = self.policy.aux_objective
-        if self._input_dtype == th.float32 or objective.bf16_autocast:
+        if self._input_dtype == th.float32 or not objective.bf16_autocast:
             return objective(batch)
-        with without_autocast(self.device):
+        with autocast(self.device, True):
             return objective(batch)
 
     def _latent_batch(self, data, obs, z, next_z, target_next_z, discounts) -> LatentBatch:
@@ -460,7 +467,7 @@ class ObjectiveSAC(SAC):
         actions_pi, log_prob = self.actor.action_log_prob_from_trunk(h)
         log_prob = log_prob.reshape(-1, 1)
         with th.no_grad():
-            z = self.policy.latent(self.policy.encoder, h)  # the critic's latent, as in critic(obs, pi, detach_encoder=True)
+            z = self.policy.encoder.head(h)  # the critic's latent, as in critic(obs, pi, detach_encoder=True)
         # Gradient to the actions only: the critic's weights need none here.
         self.critic.requires_grad_(False)
         try:

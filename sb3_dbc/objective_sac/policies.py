@@ -11,7 +11,6 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 
-from sb3_dbc.common.precision import in_float32
 from sb3_dbc.common.torch_layers import (
     DBCEncoder,
     DBCMlpEncoder,
@@ -47,12 +46,11 @@ class DBCActor(Actor):
 
     def _dist_params(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
         latent_pi = self.latent_pi(features)
-        # The output layers in float32 under bf16 autocast: the log-probabilities need float32 means and log-stds.
-        mean_actions = in_float32(self.mu, latent_pi)
+        mean_actions = self.mu(latent_pi)
         if self.use_sde:
-            return mean_actions, self.log_std, dict(latent_sde=latent_pi.float())
+            return mean_actions, self.log_std, dict(latent_sde=latent_pi)
         low, high = self.log_std_bounds
-        log_std = low + 0.5 * (high - low) * (th.tanh(in_float32(self.log_std, latent_pi)) + 1.0)  # type: ignore[arg-type]
+        log_std = low + 0.5 * (high - low) * (th.tanh(self.log_std(latent_pi)) + 1.0)  # type: ignore[operator]
         return mean_actions, log_std, {}
 
     def get_action_dist_params(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
@@ -240,8 +238,8 @@ class DBCPolicy(SACPolicy):
         """SB3's preprocessing (uint8 images -> floats in [0, 1]), in the conv trunk's memory layout.
 
         :param obs: a batch of observations
-        :param dtype: the float type of preprocessed images (bfloat16 under bf16 autocast: the convolutions' input
-            type, so the batch is converted once; uint8 values are exact in bfloat16)
+        :param dtype: the float type of preprocessed images (bfloat16 for a bf16 conv trunk: its input type, so the
+            batch is converted once; uint8 values are exact in bfloat16)
         """
         if obs.ndim == 4 and getattr(self.encoder.trunk, "channels_last", False):
             obs = obs.contiguous(memory_format=th.channels_last)  # convert the uint8 batch: 4x less memory traffic
@@ -250,17 +248,10 @@ class DBCPolicy(SACPolicy):
         return preprocess_obs(obs, self.observation_space, normalize_images=self.normalize_images)  # type: ignore[return-value]
 
     @staticmethod
-    def latent(encoder: SplitFeaturesExtractor, trunk_features: th.Tensor) -> th.Tensor:
-        """``encoder.head(trunk_features)``, in float32 under bf16 autocast: every loss reads the latent, and a
-        bfloat16 one is rounded to 8 bits, a noise floor the dynamics model's NLL would then fit."""
-        return in_float32(encoder.head, trunk_features)
-
-    @staticmethod
     def q_values(critic: ContinuousCritic, z: th.Tensor, actions: th.Tensor) -> th.Tensor:
         """Every Q head of ``critic`` on latents ``z`` (B, Z) and actions (B, A): shape (B, n_critics)."""
         qvalue_input = th.cat([z, actions], dim=1)
-        # The last layer in float32 under bf16 autocast: bfloat16 Q-values would be rounded to 8 bits.
-        return th.cat([in_float32(q_net[-1], q_net[:-1](qvalue_input)) for q_net in critic.q_networks], dim=1)
+        return th.cat([q_net(qvalue_input) for q_net in critic.q_networks], dim=1)
 
 
 CnnPolicy = DBCPolicy

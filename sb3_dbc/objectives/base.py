@@ -59,8 +59,8 @@ class AuxiliaryObjective(nn.Module, ABC):
     min_batch_size: ClassVar[int] = 1
     #: False for an objective whose loss never has a gradient (the encoder and objective optimizers never step).
     trains_encoder: ClassVar[bool] = True
-    #: Under ``precision="bf16"``: True lets :meth:`forward` run under bfloat16 autocast (its networks' outputs are then
-    #: bfloat16); False (default) runs it in float32, which small networks whose outputs enter a loss need.
+    #: Under ``precision="bf16"``: True runs :meth:`forward` under bfloat16 autocast (worth it for convolutions; its
+    #: networks' outputs are then bfloat16, so cast them before a loss); False (default) runs it in float32.
     bf16_autocast: ClassVar[bool] = False
 
     def __init__(self, latent_dim: int, action_space: spaces.Box, observation_space: spaces.Space | None = None) -> None:
