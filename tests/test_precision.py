@@ -10,7 +10,7 @@ from torch import nn
 
 from sb3_dbc import DBCSAC, CastroBisimSAC, ContrastiveSAC, ReconstructionSAC
 from sb3_dbc.common import precision
-from sb3_dbc.common.precision import autocast, bf16_supported, check_precision, float32_loss, uses_bf16
+from sb3_dbc.common.precision import PRECISIONS, autocast, bf16_supported, check_precision, float32_loss, uses_bf16
 from sb3_dbc.losses import bisimulation_loss
 
 pytestmark = pytest.mark.usefixtures("single_thread")
@@ -152,6 +152,15 @@ def test_save_and_load_across_precisions(tmp_path, monkeypatch):
         loaded.learn(10, reset_num_timesteps=False)
     loaded.precision = "float32"
     loaded.learn(10, reset_num_timesteps=False)
+
+
+@needs_bf16
+def test_state_vectors_train_exactly_as_in_float32():
+    # The state encoder's trunk has no convolutions: under "bf16" every layer runs in float32, unchanged.
+    from dbc_fakes import TinyStateEnv
+
+    runs = [DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(precision=p)).learn(50).policy.state_dict() for p in PRECISIONS[:2]]
+    assert all(th.equal(runs[0][key], runs[1][key]) for key in runs[0])
 
 
 def test_module_lists_precisions():
