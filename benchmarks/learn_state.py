@@ -11,8 +11,7 @@ target: DBCSAC's mean return over the seeds within 15% of SAC's (or better).
 ``--algos dbc dbc_bf16`` compares DBCSAC in float32 with DBCSAC under ``precision="bf16"`` (needs a CPU with AMX
 or AVX512-BF16): the summary then says whether their mean returns are within one standard error of each other (the
 difference against ``sqrt(se_a^2 + se_b^2)``). ``"bf16"`` only changes the convolutions, which a state encoder has
-none of, so from states the two train identically (``tests/test_precision.py``); ``--dbc-kwargs`` with a
-convolutional ``features_extractor_class`` would make the comparison non-trivial.
+none of, so from states the two train identically (``tests/test_precision.py``).
 
 Run: ``python benchmarks/learn_state.py`` (3 seeds x 20k steps each, about 6 minutes per DBCSAC run and 5 per SAC
 run on an idle 2-core machine; ``--seeds 0`` for one seed, ``--quick`` for a smoke run). Prints one line per run and

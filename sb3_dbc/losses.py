@@ -32,7 +32,8 @@ def safe_sqrt(x: th.Tensor) -> th.Tensor:
     return th.where(positive, th.sqrt(th.where(positive, x, th.ones_like(x))), th.zeros_like(x))
 
 
-def _check_pairs(name: str, a: th.Tensor, b: th.Tensor, ndim: int = 2) -> None:
+def check_pairs(name: str, a: th.Tensor, b: th.Tensor, ndim: int = 2) -> None:
+    """Raise a ValueError, naming ``name`` and the shapes, unless ``a`` and ``b`` are paired ``(batch, latent)`` tensors."""
     if a.shape != b.shape:
         raise ValueError(f"{name}: the two sides must have the same shape, got {tuple(a.shape)} and {tuple(b.shape)}")
     if a.ndim != ndim:
@@ -51,8 +52,8 @@ def gaussian_w2_per_dim(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, si
     :param sigma_j: standard deviations of the other side, shape (B, Z)
     :return: shape (B, Z), finite with a finite gradient when a pair is identical
     """
-    _check_pairs("gaussian_w2_per_dim(mu)", mu_i, mu_j)
-    _check_pairs("gaussian_w2_per_dim(sigma)", sigma_i, sigma_j)
+    check_pairs("gaussian_w2_per_dim(mu)", mu_i, mu_j)
+    check_pairs("gaussian_w2_per_dim(sigma)", sigma_i, sigma_j)
     if mu_i.shape != sigma_i.shape:
         raise ValueError(f"gaussian_w2_per_dim: mu {tuple(mu_i.shape)} and sigma {tuple(sigma_i.shape)} shapes differ")
     return safe_sqrt((mu_i - mu_j).pow(2) + (sigma_i - sigma_j).pow(2))
@@ -71,8 +72,8 @@ def gaussian_w2(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, sigma_j: t
     :param sigma_j: standard deviations of the other side, shape (B, Z)
     :return: shape (B,), finite with a finite gradient when a pair is identical
     """
-    _check_pairs("gaussian_w2(mu)", mu_i, mu_j)
-    _check_pairs("gaussian_w2(sigma)", sigma_i, sigma_j)
+    check_pairs("gaussian_w2(mu)", mu_i, mu_j)
+    check_pairs("gaussian_w2(sigma)", sigma_i, sigma_j)
     if mu_i.shape != sigma_i.shape:
         raise ValueError(f"gaussian_w2: mu {tuple(mu_i.shape)} and sigma {tuple(sigma_i.shape)} shapes differ")
     return safe_sqrt(((mu_i - mu_j).pow(2) + (sigma_i - sigma_j).pow(2)).sum(dim=-1))
@@ -133,7 +134,7 @@ def bisimulation_loss(
     """
     if distance not in BISIM_DISTANCES:
         raise ValueError(f"Unknown bisimulation distance {distance!r}; accepted: {', '.join(BISIM_DISTANCES)}")
-    _check_pairs("bisimulation_loss(z)", z_i, z_j)
+    check_pairs("bisimulation_loss(z)", z_i, z_j)
     batch_size = z_i.shape[0]
     if r_i.shape != r_j.shape or r_i.numel() != batch_size:
         raise ValueError(

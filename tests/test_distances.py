@@ -71,7 +71,7 @@ def test_simsr_loss_hand_value():
     assert per_pair.item() == pytest.approx(expected, rel=1e-5)
     with pytest.raises(ValueError, match=r"rewards must have shape \(B,\) or \(B, 1\) with B=2"):
         simsr_loss(z_i, z_j, t([1.0, 2.0, 3.0]), t([1.0, 2.0, 3.0]), next_i, next_j, 0.9)
-    with pytest.raises(ValueError, match="expected two tensors of shape"):
+    with pytest.raises(ValueError, match=r"mico_loss\(next\): the two sides must have the same shape, got \(2, 2\) and"):
         mico_loss(z_i, z_j, r_i, r_j, next_i, next_j[:1], 0.9)
 
 

@@ -71,6 +71,10 @@ def test_float32_loss_runs_in_float32_under_autocast():
     assert xb.grad.dtype == th.bfloat16
     with autocast("cpu", False):
         assert not th.is_autocast_enabled("cpu")
+    # float64 (the faithfulness and gradient checks) keeps its precision.
+    seen.clear()
+    loss(x.double(), y.double())
+    assert seen == [(th.float64, th.float64, False)]
 
 
 def test_dbc_losses_under_autocast_are_float32():

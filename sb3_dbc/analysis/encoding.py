@@ -26,10 +26,6 @@ def _check_extractor(extractor: str) -> None:
     check_choice("extractor", extractor, EXTRACTORS)
 
 
-def _check_batch_size(batch_size: int) -> None:
-    check_int("batch_size", batch_size, minimum=1)
-
-
 def check_model(model: object) -> BaseAlgorithm:
     """Raise a TypeError unless ``model`` is an SB3 algorithm (``DBCSAC``, ``SAC``, ``PPO``, ...)."""
     if not isinstance(model, BaseAlgorithm):
@@ -107,7 +103,7 @@ def encode_observations(
     :return: ``(n, features_dim)`` float32 array.
     """
     features_extractor = get_features_extractor(model, extractor)
-    _check_batch_size(batch_size)
+    check_int("batch_size", batch_size, minimum=1)
     policy = model.policy
     latents = []
     with _EvalMode(model), th.no_grad():
@@ -139,7 +135,7 @@ def value_estimates(model: BaseAlgorithm, observations: np.ndarray, batch_size: 
     :return: ``(n,)`` float32 array.
     """
     check_has_values(model)
-    _check_batch_size(batch_size)
+    check_int("batch_size", batch_size, minimum=1)
     policy = model.policy
     critic = getattr(policy, "critic", None)
     values = []

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_dbc.analysis.rollout import check_positive_int
+from sb3_dbc.common.checks import check_int
 from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS
 
 
@@ -84,8 +84,8 @@ def distractor_gallery(
     from sb3_dbc.envs.dmc import make_dmc_env
     from sb3_dbc.plotting import save_observation_rows
 
-    n_frames = check_positive_int("n_frames", n_frames, 1)
-    steps_between = check_positive_int("steps_between", steps_between, 1)
+    n_frames = check_int("n_frames", n_frames, 1)
+    steps_between = check_int("steps_between", steps_between, 1)
     rows = []
     for label, kwargs in _resolve_settings(settings).items():
         env = make_dmc_env(domain, task, seed=seed, **{**env_kwargs, **kwargs})

@@ -24,8 +24,9 @@ import torch as th
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import VecEnv
 
-from sb3_dbc.analysis.encoding import _check_batch_size, check_model, encode_observations
-from sb3_dbc.analysis.rollout import as_gym_env, check_positive_int, check_spaces_match, find_wrapper, iter_rollout
+from sb3_dbc.analysis.encoding import check_model, encode_observations
+from sb3_dbc.analysis.rollout import as_gym_env, check_spaces_match, find_wrapper, iter_rollout
+from sb3_dbc.common.checks import check_int
 from sb3_dbc.envs.distractor_registry import background_kinds
 from sb3_dbc.envs.distractors import BackgroundSource
 from sb3_dbc.envs.wrappers import ChannelFrameStack, DmcPixelObservation
@@ -174,10 +175,10 @@ def invariance_score(
         ``"observations"`` if asked); ``score`` is NaN if every state has the same latent (a constant encoder).
     """
     check_model(model)
-    n_states = check_positive_int("n_states", n_states, 2)
-    n_backgrounds = check_positive_int("n_backgrounds", n_backgrounds, 2)
-    sample_every = check_positive_int("sample_every", sample_every, 1)
-    _check_batch_size(batch_size)
+    n_states = check_int("n_states", n_states, 2)
+    n_backgrounds = check_int("n_backgrounds", n_backgrounds, 2)
+    sample_every = check_int("sample_every", sample_every, 1)
+    check_int("batch_size", batch_size, minimum=1)
     gym_env = as_gym_env(env)
     pixel = _pixel_wrapper(gym_env)
     check_spaces_match(model, gym_env)

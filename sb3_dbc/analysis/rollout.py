@@ -10,17 +10,12 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_dbc.common.checks import check_choice, check_int
+from sb3_dbc.common.checks import check_choice
 
 #: Accepted ``actions`` names: who picks the actions while states are visited.
 ACTION_SOURCES = ("model", "random")
 
 WrapperT = TypeVar("WrapperT", bound=gym.Env)
-
-
-def check_positive_int(name: str, value: Any, minimum: int = 1) -> int:
-    """:func:`sb3_dbc.common.checks.check_int` with a lower bound (the name ``gallery`` and ``invariance`` import)."""
-    return check_int(name, value, minimum=minimum)
 
 
 def as_gym_env(env: gym.Env | VecEnv) -> gym.Env:

@@ -74,22 +74,26 @@ def _autocast_on(device_type: str) -> bool:
         return th.is_autocast_cpu_enabled() if device_type == "cpu" else th.is_autocast_enabled()
 
 
+#: The dtypes :func:`float32_loss` raises to float32 (float64 inputs keep their precision).
+LOWER_PRECISION = (th.bfloat16, th.float16)
+
+
 def _to_float32(value: Any) -> Any:
-    if isinstance(value, th.Tensor) and value.is_floating_point() and value.dtype != th.float32:
+    if isinstance(value, th.Tensor) and value.dtype in LOWER_PRECISION:
         return value.float()
     return value
 
 
 def float32_loss(fn: F) -> F:
-    """Decorate a loss function so that it always computes in float32: under autocast, or given lower-precision
-    tensors, it runs with autocast off on float32 copies of its tensor arguments (gradients flow back through the
-    casts). Called in plain float32 it runs unchanged."""
+    """Decorate a loss function so that it computes in float32 at least: under autocast, or given bfloat16 / float16
+    tensors, it runs with autocast off on float32 copies of those (gradients flow back through the casts). Called
+    without autocast on float32 or float64 tensors it runs unchanged."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         tensors = [value for value in (*args, *kwargs.values()) if isinstance(value, th.Tensor)]
         device_type = tensors[0].device.type if tensors else "cpu"
-        lower_precision = any(t.is_floating_point() and t.dtype != th.float32 for t in tensors)
+        lower_precision = any(t.dtype in LOWER_PRECISION for t in tensors)
         if not lower_precision and not _autocast_on(device_type):
             return fn(*args, **kwargs)
         with th.autocast(device_type=device_type, enabled=False):

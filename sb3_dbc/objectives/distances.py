@@ -30,20 +30,15 @@ import torch as th
 from torch.nn import functional as F
 
 from sb3_dbc.common.precision import float32_loss
-from sb3_dbc.losses import batch_discount, bisimulation_loss, safe_sqrt
+from sb3_dbc.losses import batch_discount, bisimulation_loss, check_pairs, safe_sqrt
 
 #: Guards the cosine against a zero-norm latent (MICo's code uses the same constant).
 COSINE_EPS = 1e-9
 
 
-def _check_pairs(name: str, x: th.Tensor, y: th.Tensor) -> None:
-    if x.ndim != 2 or x.shape != y.shape:
-        raise ValueError(f"{name}: expected two tensors of shape (batch, latent), got {tuple(x.shape)} and {tuple(y.shape)}")
-
-
 def cosine_similarity(x: th.Tensor, y: th.Tensor) -> th.Tensor:
     """``x . y / (||x|| ||y|| + eps)`` for each pair: shape (B,) from two (B, Z) tensors."""
-    _check_pairs("cosine_similarity", x, y)
+    check_pairs("cosine_similarity", x, y)
     return (x * y).sum(dim=-1) / (x.norm(dim=-1) * y.norm(dim=-1) + COSINE_EPS)
 
 
@@ -81,7 +76,7 @@ def mico_distance(x: th.Tensor, y: th.Tensor, beta: float = 0.1) -> th.Tensor:
     :param beta: weight of the angular term (0.1 in the MICo paper and code)
     :return: shape (B,)
     """
-    _check_pairs("mico_distance", x, y)
+    check_pairs("mico_distance", x, y)
     return 0.5 * (x.pow(2).sum(dim=-1) + y.pow(2).sum(dim=-1)) + beta * angular_distance(x, y)
 
 
@@ -116,7 +111,7 @@ def mico_loss(
     :param beta: weight of the angular term
     :return: scalar tensor
     """
-    _check_pairs("mico_loss(next)", next_i, next_j)
+    check_pairs("mico_loss(next)", next_i, next_j)
     target = _reward_gap(r_i, r_j, z_i.shape[0]) + batch_discount(discount, z_i) * mico_distance(next_i, next_j, beta)
     return (mico_distance(z_i, z_j, beta) - target).pow(2).mean()
 
@@ -148,7 +143,7 @@ def simsr_loss(
     :param reward_scale: multiplies the reward gap
     :return: scalar tensor
     """
-    _check_pairs("simsr_loss(next)", next_i, next_j)
+    check_pairs("simsr_loss(next)", next_i, next_j)
     next_distance = cosine_distance(next_i, next_j)
     target = reward_scale * _reward_gap(r_i, r_j, z_i.shape[0]) + batch_discount(discount, z_i) * next_distance
     return (cosine_distance(z_i, z_j) - target).pow(2).mean()
