@@ -1,14 +1,15 @@
 """bfloat16 mixed precision for the gradient step: hardware detection, the autocast context, float32 losses.
 
 Under ``precision="bf16"`` the convolutions of the gradient step (the conv trunk, most of an update's arithmetic on
-pixels) run inside ``torch.autocast(dtype=torch.bfloat16)``: AMX / AVX512-BF16 on a CPU, tensor cores on a GPU.
-Their features come back as float32, and everything after them (the latent heads, the actor and critic MLPs, the
-objectives and every loss) runs in float32, as do the weights, their gradients and the optimizer states. An
+pixels) and the first Linear of the latent heads (flattened features -> latent, the widest matrix product) run in
+bfloat16 under ``torch.autocast``: AMX / AVX512-BF16 on a CPU, tensor cores on a GPU. Everything after that (the
+heads' LayerNorm, the actor and critic MLPs, the objectives and every loss) runs in float32, as do the weights, their
+gradients and the optimizer states. An
 objective may let its own forward run under autocast (``AuxiliaryObjective.bf16_autocast``, the reconstruction
 decoder's deconvolutions); loss functions decorated with :func:`float32_loss` then still compute in float32.
 
 Autocast over the whole gradient step (MLPs and output layers included) was measured first and learned worse from
-pixels (``docs/precision.md``); the convolutions alone keep most of the speed.
+pixels (``docs/precision.md``); the convolutions and the heads' Linear alone keep most of the speed.
 """
 
 from __future__ import annotations

@@ -31,6 +31,17 @@ class LatentHead(nn.Sequential):
             layers.append(nn.Tanh())
         super().__init__(*layers)
 
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        if x.dtype == th.float32:
+            return super().forward(x)
+        # bfloat16 trunk features (precision="bf16"): the wide Linear in bfloat16, the normalisation in float32.
+        with th.autocast(device_type=x.device.type, dtype=x.dtype):
+            y = self[0](x)
+        y = y.float()
+        for layer in list(self)[1:]:
+            y = layer(y)
+        return y
+
 
 class SplitFeaturesExtractor(BaseFeaturesExtractor):
     """A features extractor made of a ``trunk`` (observations -> ``(B, trunk_dim)``) and a ``head``

@@ -97,8 +97,8 @@ class ObjectiveSAC(SAC):
     :param dynamics_weight_decay: weight decay of the objective's optimizer (the other optimizers take
         ``weight_decay`` from ``policy_kwargs['optimizer_kwargs']`` if given)
     :param update_order: ``"fused"`` (one conv pass per batch) or ``"sequential"`` (the DBC authors' evaluation order)
-    :param precision: ``"float32"``, ``"bf16"`` (the gradient step's convolutions under bfloat16 autocast; their
-        features, every other layer, the losses, weights and optimizer states in float32; refused where the device
+    :param precision: ``"float32"``, ``"bf16"`` (the gradient step's convolutions and the latent heads' Linear in
+        bfloat16; every other layer, the losses, weights and optimizer states in float32; refused where the device
         has no native bfloat16) or ``"auto"`` (bf16 where the device supports it, else float32); ``predict`` and
         evaluation always run in float32
     :param stats_window_size: rollout logging window
@@ -404,12 +404,13 @@ class ObjectiveSAC(SAC):
         return 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))  # type: ignore[return-value]
 
     def _trunk(self, encoder: Any, observations: th.Tensor) -> th.Tensor:
-        """The conv trunk's features, float32. With ``precision="bf16"`` the convolutions (most of an update's
-        arithmetic) run under bfloat16 autocast; everything after them (heads, MLPs, losses) runs in float32."""
+        """The conv trunk's features. With ``precision="bf16"`` the convolutions (most of an update's arithmetic) run
+        under bfloat16 autocast and the features stay bfloat16: the latent heads run their wide Linear in bfloat16
+        and everything after it (LayerNorm, MLPs, objectives, losses) in float32."""
         if self._input_dtype == th.float32:
             return encoder.trunk(observations)
         with autocast(self.device, True):
-            return encoder.trunk(observations).float()
+            return encoder.trunk(observations)
 
     def _objective_step(self, batch: LatentBatch) -> dict[str, th.Tensor]:
         """The objective's losses; under ``precision="bf16"``, its forward runs under bfloat16 autocast only if the
