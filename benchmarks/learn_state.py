@@ -111,7 +111,12 @@ def main() -> None:
     if "dbc" in stats and "dbc_bf16" in stats:
         (mean_a, se_a), (mean_b, se_b) = stats["dbc"], stats["dbc_bf16"]
         se_diff = math.sqrt(se_a**2 + se_b**2)
-        verdict = "within" if abs(mean_b - mean_a) <= se_diff else "NOT within"
+        if mean_b == mean_a:
+            verdict = "identical returns: within"
+        elif math.isnan(se_diff):
+            verdict = "one seed, no standard error: not tested against"
+        else:
+            verdict = "within" if abs(mean_b - mean_a) <= se_diff else "NOT within"
         print(
             f"  DBCSAC bf16 / float32: {mean_b / mean_a:.3f}; difference {mean_b - mean_a:+.1f}, standard error of the "
             f"difference {se_diff:.1f}: {verdict} one standard error"

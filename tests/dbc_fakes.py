@@ -71,16 +71,8 @@ class FrameStackedTinyImageEnv(TinyImageEnv):
 
 
 def tiny_dbc_kwargs(**overrides) -> dict:
-    """DBCSAC arguments for fast tests: tiny buffer, MLPs, latent and warm-up."""
-    kwargs = dict(
-        buffer_size=300,
-        learning_starts=32,
-        batch_size=16,
-        policy_kwargs=dict(net_arch=[32, 32], features_extractor_kwargs=dict(features_dim=8)),
-        seed=0,
-    )
-    kwargs.update(overrides)
-    return kwargs
+    """:func:`tiny` with 300 transitions of replay and 32 random steps (the DBCSAC tests' warm-up)."""
+    return tiny(**{"buffer_size": 300, "learning_starts": 32, **overrides})
 
 
 @pytest.fixture
