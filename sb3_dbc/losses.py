@@ -15,8 +15,6 @@ where ``P`` is a diagonal-Gaussian latent dynamics model and ``W2`` has the clos
 import torch as th
 from torch.nn import functional as F
 
-from sb3_dbc.common.precision import float32_loss
-
 #: Accepted values of ``distance`` in :func:`bisimulation_loss`.
 BISIM_DISTANCES = ("l1", "smooth_l1_per_dim")
 
@@ -40,7 +38,6 @@ def check_pairs(name: str, a: th.Tensor, b: th.Tensor, ndim: int = 2) -> None:
         raise ValueError(f"{name}: expected a tensor of shape (batch, latent), got shape {tuple(a.shape)}")
 
 
-@float32_loss
 def gaussian_w2_per_dim(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, sigma_j: th.Tensor) -> th.Tensor:
     """W2 distance of each coordinate's 1-D Gaussians: ``sqrt((mu_i - mu_j)^2 + (sigma_i - sigma_j)^2)``.
 
@@ -59,7 +56,6 @@ def gaussian_w2_per_dim(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, si
     return safe_sqrt((mu_i - mu_j).pow(2) + (sigma_i - sigma_j).pow(2))
 
 
-@float32_loss
 def gaussian_w2(mu_i: th.Tensor, sigma_i: th.Tensor, mu_j: th.Tensor, sigma_j: th.Tensor) -> th.Tensor:
     """2-Wasserstein distance (not squared) between diagonal Gaussians ``N(mu_i, diag(sigma_i^2))`` and
     ``N(mu_j, diag(sigma_j^2))``, in closed form::
@@ -89,7 +85,6 @@ def batch_discount(discount: float | th.Tensor, like: th.Tensor) -> th.Tensor:
     return discount.reshape(like.shape[0]) if discount.ndim > 0 else discount
 
 
-@float32_loss
 def bisimulation_loss(
     z_i: th.Tensor,
     z_j: th.Tensor,
@@ -165,7 +160,6 @@ def bisimulation_loss(
     return (z_dist - r_dist - discount * transition_dist).pow(2).mean()
 
 
-@float32_loss
 def transition_loss(mu: th.Tensor, sigma: th.Tensor, next_z: th.Tensor) -> th.Tensor:
     """Gaussian negative log-likelihood of the observed next latent, without the constant::
 
@@ -186,7 +180,6 @@ def transition_loss(mu: th.Tensor, sigma: th.Tensor, next_z: th.Tensor) -> th.Te
     return (0.5 * ((mu - next_z) / sigma).pow(2) + th.log(sigma)).mean()
 
 
-@float32_loss
 def reward_loss(predicted_reward: th.Tensor, reward: th.Tensor) -> th.Tensor:
     """Mean squared error of the reward decoder.
 

@@ -1,5 +1,5 @@
 """bfloat16 mixed precision (sb3_dbc.common.precision and ``precision=`` of every method): hardware detection and
-its errors, float32 losses under autocast, and bf16 training: finite float32 weights, gradients and optimizer
+its errors, float32 losses, and bf16 training: finite float32 weights, gradients and optimizer
 states, unchanged gradient routing, save/load across precisions."""
 
 import numpy as np
@@ -10,8 +10,7 @@ from torch import nn
 
 from sb3_dbc import DBCSAC, CastroBisimSAC, ContrastiveSAC, ReconstructionSAC
 from sb3_dbc.common import precision
-from sb3_dbc.common.precision import PRECISIONS, autocast, bf16_supported, check_precision, float32_loss, uses_bf16
-from sb3_dbc.losses import bisimulation_loss
+from sb3_dbc.common.precision import PRECISIONS, autocast, bf16_supported, check_precision, uses_bf16
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 needs_bf16 = pytest.mark.skipif(not bf16_supported("cpu"), reason="this CPU has no native bfloat16 (AMX/AVX512-BF16)")
@@ -50,42 +49,16 @@ def test_detection_reads_the_cpu_flags(monkeypatch):
     assert bf16_supported("cpu") and uses_bf16("auto", "cpu")
 
 
-def test_float32_loss_runs_in_float32_under_autocast():
-    seen = []
-
-    @float32_loss
-    def loss(x, y):
-        seen.append((x.dtype, y.dtype, th.is_autocast_enabled("cpu")))
-        return (x @ y.T).sum()
-
-    x, y = th.randn(3, 4), th.randn(3, 4)
-    plain = loss(x, y)
-    with autocast("cpu", True):
-        assert (x @ y.T).dtype == th.bfloat16  # what autocast does to a bare product
-        casted = loss(x.bfloat16(), y)
-    assert seen == [(th.float32, th.float32, False), (th.float32, th.float32, False)]
-    assert casted.dtype == th.float32 and casted.item() == pytest.approx(plain.item(), abs=0.05)  # x rounded to bf16
-    # Gradients reach a bfloat16 input through the cast.
-    xb = x.bfloat16().requires_grad_(True)
-    loss(xb, y).backward()
-    assert xb.grad.dtype == th.bfloat16
-    with autocast("cpu", False):
-        assert not th.is_autocast_enabled("cpu")
-    # float64 (the faithfulness and gradient checks) keeps its precision.
-    seen.clear()
-    loss(x.double(), y.double())
-    assert seen == [(th.float64, th.float64, False)]
-
-
-def test_dbc_losses_under_autocast_are_float32():
-    z = th.randn(8, 5, requires_grad=True)
-    mu, sigma = th.randn(8, 5), th.rand(8, 5) + 0.1
-    r = th.rand(8, 1)
-    perm = th.randperm(8)
-    with autocast("cpu", True):
-        loss = bisimulation_loss(z.bfloat16(), z[perm], r, r[perm], mu.bfloat16(), sigma, mu[perm], sigma[perm], 0.99)
-    assert loss.dtype == th.float32
-    assert th.isfinite(loss)
+@needs_bf16
+@pytest.mark.parametrize("update_order", ["fused", "sequential"])
+def test_bf16_losses_are_float32(update_order):
+    # Only the convolutions and the heads' Linear run in bfloat16: every loss of the step is float32.
+    model = DBCSAC("CnnPolicy", image_env(), **tiny(precision="bf16", update_order=update_order, learning_starts=32))
+    model.learn(32)
+    model._input_dtype = th.bfloat16  # what train() sets for precision="bf16"
+    metrics = model._gradient_step(model.replay_buffer.sample(16))
+    assert {"bisim_loss", "transition_loss", "reward_loss", "critic_loss", "actor_loss"} <= set(metrics)
+    assert all(value.dtype == th.float32 and th.isfinite(value) for value in metrics.values()), metrics
 
 
 @needs_bf16

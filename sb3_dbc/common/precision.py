@@ -1,4 +1,4 @@
-"""bfloat16 mixed precision for the gradient step: hardware detection, the autocast context, float32 losses.
+"""bfloat16 mixed precision for the gradient step: hardware detection and the autocast context.
 
 Under ``precision="bf16"`` the convolutions of the gradient step (the conv trunk, most of an update's arithmetic on
 pixels) and the first Linear of the latent heads (flattened features -> latent, the widest matrix product) run in
@@ -6,7 +6,7 @@ bfloat16 under ``torch.autocast``: AMX / AVX512-BF16 on a CPU, tensor cores on a
 heads' LayerNorm, the actor and critic MLPs, the objectives and every loss) runs in float32, as do the weights, their
 gradients and the optimizer states. An
 objective may let its own forward run under autocast (``AuxiliaryObjective.bf16_autocast``, the reconstruction
-decoder's deconvolutions); loss functions decorated with :func:`float32_loss` then still compute in float32.
+decoder's deconvolutions); it then casts its networks' outputs to float32 before its losses.
 
 Autocast over the whole gradient step (MLPs and output layers included) was measured first and learned worse from
 pixels (``docs/precision.md``); the convolutions and the heads' Linear alone keep most of the speed.
@@ -15,9 +15,6 @@ pixels (``docs/precision.md``); the convolutions and the heads' Linear alone kee
 from __future__ import annotations
 
 import contextlib
-import functools
-from collections.abc import Callable
-from typing import Any, TypeVar
 
 import torch as th
 
@@ -25,8 +22,6 @@ from sb3_dbc.common.checks import check_choice
 
 #: Accepted values of ``precision``.
 PRECISIONS = ("float32", "bf16", "auto")
-
-F = TypeVar("F", bound=Callable[..., Any])
 
 
 def bf16_supported(device: th.device | str) -> bool:
@@ -66,38 +61,3 @@ def autocast(device: th.device | str, enabled: bool) -> contextlib.AbstractConte
     if not enabled:
         return contextlib.nullcontext()
     return th.autocast(device_type=th.device(device).type, dtype=th.bfloat16)
-
-
-def _autocast_on(device_type: str) -> bool:
-    try:
-        return th.is_autocast_enabled(device_type)
-    except TypeError:  # torch < 2.4: no device argument
-        return th.is_autocast_cpu_enabled() if device_type == "cpu" else th.is_autocast_enabled()
-
-
-#: The dtypes :func:`float32_loss` raises to float32 (float64 inputs keep their precision).
-LOWER_PRECISION = (th.bfloat16, th.float16)
-
-
-def _to_float32(value: Any) -> Any:
-    if isinstance(value, th.Tensor) and value.dtype in LOWER_PRECISION:
-        return value.float()
-    return value
-
-
-def float32_loss(fn: F) -> F:
-    """Decorate a loss function so that it computes in float32 at least: under autocast, or given bfloat16 / float16
-    tensors, it runs with autocast off on float32 copies of those (gradients flow back through the casts). Called
-    without autocast on float32 or float64 tensors it runs unchanged."""
-
-    @functools.wraps(fn)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        tensors = [value for value in (*args, *kwargs.values()) if isinstance(value, th.Tensor)]
-        device_type = tensors[0].device.type if tensors else "cpu"
-        lower_precision = any(t.dtype in LOWER_PRECISION for t in tensors)
-        if not lower_precision and not _autocast_on(device_type):
-            return fn(*args, **kwargs)
-        with th.autocast(device_type=device_type, enabled=False):
-            return fn(*(_to_float32(a) for a in args), **{k: _to_float32(v) for k, v in kwargs.items()})
-
-    return wrapper  # type: ignore[return-value]

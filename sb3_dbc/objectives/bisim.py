@@ -90,8 +90,7 @@ class BisimulationObjective(AuxiliaryObjective):
         self.reward_decoder = RewardDecoder(latent_dim, hidden_dim)
 
     def forward(self, batch: LatentBatch) -> dict[str, th.Tensor]:
-        # (B, Z), or (E, B, Z) for an ensemble; float32 under bf16 autocast, for the losses
-        mu, sigma = (t.float() for t in self.transition_model(batch.z, batch.actions))
+        mu, sigma = self.transition_model(batch.z, batch.actions)  # (B, Z), or (E, B, Z) for an ensemble
         transition = transition_loss(mu, sigma, batch.next_z)
         reward = reward_loss(self.reward_decoder(self.transition_model.sample(mu, sigma)), batch.rewards)
         metrics: dict[str, th.Tensor] = {}

@@ -16,7 +16,6 @@ from stable_baselines3.common.utils import polyak_update
 from torch.nn import functional as F
 
 from sb3_dbc.common.checks import check_choice, check_int, check_number
-from sb3_dbc.common.precision import float32_loss
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
 from sb3_dbc.objectives.networks import PairDistanceNetwork
 
@@ -24,7 +23,6 @@ from sb3_dbc.objectives.networks import PairDistanceNetwork
 CASTRO_PAIRS = ("all", "permutation")
 
 
-@float32_loss
 def castro_bisim_target(
     r_i: th.Tensor, r_j: th.Tensor, next_distance: th.Tensor, discount: float, same_state: th.Tensor | None = None
 ) -> th.Tensor:
@@ -102,16 +100,16 @@ class CastroBisimObjective(AuxiliaryObjective):
         batch_size = z.shape[0]
         with th.no_grad():
             if self.psi_pairs == "all":
-                next_distance = self.psi_target.pairwise(target_next_z).reshape(-1).float()  # (B^2,), row-major [i, j]
+                next_distance = self.psi_target.pairwise(target_next_z).reshape(-1)  # (B^2,), row-major [i, j]
             else:
                 perm = th.randperm(batch_size, device=z.device)
-                next_distance = self.psi_target(target_next_z, target_next_z[perm]).float()
+                next_distance = self.psi_target(target_next_z, target_next_z[perm])
         if self.psi_pairs == "all":
-            distance = self.psi.pairwise(z).reshape(-1).float()
+            distance = self.psi.pairwise(z).reshape(-1)
             index = th.arange(batch_size, device=z.device)
             i, j = index.repeat_interleave(batch_size), index.repeat(batch_size)
         else:
-            distance = self.psi(z, z[perm]).float()
+            distance = self.psi(z, z[perm])
             i, j = th.arange(batch_size, device=z.device), perm
         target = castro_bisim_target(rewards[i], rewards[j], next_distance, self.discount, same_state=i == j)
         psi_loss = F.mse_loss(distance, target)

@@ -6,14 +6,12 @@ from torch import nn
 from torch.nn import functional as F
 
 from sb3_dbc.common.checks import check_choice, check_int, check_number
-from sb3_dbc.common.precision import float32_loss
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
 
 #: Accepted values of ``contrastive_keys`` in :class:`ContrastiveObjective`.
 CONTRASTIVE_KEYS = ("target", "online")
 
 
-@float32_loss
 def info_nce_loss(predictions: th.Tensor, keys: th.Tensor, temperature: float = 1.0) -> tuple[th.Tensor, th.Tensor]:
     """InfoNCE over a batch, the positives on the diagonal::
 

@@ -29,7 +29,6 @@ from types import MappingProxyType
 import torch as th
 from torch.nn import functional as F
 
-from sb3_dbc.common.precision import float32_loss
 from sb3_dbc.losses import batch_discount, bisimulation_loss, check_pairs, safe_sqrt
 
 #: Guards the cosine against a zero-norm latent (MICo's code uses the same constant).
@@ -88,7 +87,6 @@ def _reward_gap(r_i: th.Tensor, r_j: th.Tensor, batch_size: int) -> th.Tensor:
     return (r_i.reshape(batch_size) - r_j.reshape(batch_size)).abs()
 
 
-@float32_loss
 def mico_loss(
     z_i: th.Tensor,
     z_j: th.Tensor,
@@ -116,7 +114,6 @@ def mico_loss(
     return (mico_distance(z_i, z_j, beta) - target).pow(2).mean()
 
 
-@float32_loss
 def simsr_loss(
     z_i: th.Tensor,
     z_j: th.Tensor,
@@ -170,7 +167,6 @@ def max_norm_project(z: th.Tensor, max_norm: float, ord: int = 2) -> th.Tensor:
     return z * (max_norm / norm.clamp_min(max_norm))  # factor 1 inside the ball, max_norm / ||z|| outside
 
 
-@float32_loss
 def prediction_error(mu: th.Tensor, next_z: th.Tensor) -> th.Tensor:
     """Per-sample squared error of a dynamics prediction, ``mean_k (mu_ik - next_z_ik)^2`` (averaged over ensemble
     members too): robust DBC's intrinsic reward (larger where the forward model is still wrong).
