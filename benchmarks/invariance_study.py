@@ -62,15 +62,37 @@ TASKS = {
 }
 TRAIN_PHOTOS = list(DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2])
 HELD_OUT_PHOTOS = list(DEFAULT_PHOTOS[len(DEFAULT_PHOTOS) // 2 :])
+#: Scale of the colour and camera settings and probes: the Distracting Control Suite's "medium" (0.2).
+AXIS_SCALE = 0.2
 SETTINGS: dict[str, dict[str, Any]] = {
     "video": {"distractor": "video", "distractor_kwargs": {"photos": TRAIN_PHOTOS}},
     "ideal_gas": {"distractor": "ideal_gas"},
     "none": {"distractor": "none"},
+    "color": {"distractor": "none", "color_scale": AXIS_SCALE},
+    "camera": {"distractor": "none", "camera_scale": AXIS_SCALE},
 }
-SETTING_LABELS = {"video": "natural video", "ideal_gas": "ideal gas", "none": "no distractor"}
-PROBES: dict[str, dict[str, Any]] = {
-    "held-out video": {"distractor": "video", "distractor_kwargs": {"photos": HELD_OUT_PHOTOS}},
-    "ideal gas": {"distractor": "ideal_gas"},
+SETTING_LABELS = {
+    "video": "natural video",
+    "ideal_gas": "ideal gas",
+    "none": "no distractor",
+    "color": f"agent colours (offsets up to {AXIS_SCALE}, new per episode)",
+    "camera": f"camera poses (scale {AXIS_SCALE}, new per episode)",
+}
+#: probe -> (the probe env's distractor keywords, render_probe's keywords).
+PROBES: dict[str, tuple[dict[str, Any], dict[str, Any]]] = {
+    "held-out video": ({"distractor": "video", "distractor_kwargs": {"photos": HELD_OUT_PHOTOS}}, {}),
+    "ideal gas": ({"distractor": "ideal_gas"}, {}),
+    "colour": ({"distractor": "none"}, {"axis": "color", "axis_scale": AXIS_SCALE}),
+    "camera": ({"distractor": "none"}, {"axis": "camera", "axis_scale": AXIS_SCALE}),
+}
+#: The probes each setting's runs are scored on, the setting's own (its aim and ratios) first. The background
+#: settings keep the two probes their committed runs were scored on.
+SETTING_PROBES: dict[str, tuple[str, ...]] = {
+    "video": ("held-out video", "ideal gas"),
+    "ideal_gas": ("held-out video", "ideal gas"),
+    "none": ("held-out video", "ideal gas"),
+    "color": ("colour", "camera", "held-out video", "ideal gas"),
+    "camera": ("camera", "colour", "held-out video", "ideal gas"),
 }
 #: The variants of the study, in table order (SAC and reconstruction are the baselines).
 VARIANTS = (
@@ -101,37 +123,52 @@ def base_env_kwargs(task: str, image_size: int) -> dict[str, Any]:
     return {"image_size": image_size, "action_repeat": TASKS[task][2], "render_quality": "fast"}
 
 
+_BASE_KEYS = tuple(base_env_kwargs("cartpole-swingup", 32))
+
+
 def build_probes(task: str, image_size: int, folder: Path) -> dict[str, Any]:
     """Render (once) the probes of ``task``: the same random-action states under each probe's backgrounds.
 
     :return: ``{"paths": {probe: .npy path}, "raw pixels": {probe: score_pixels(...)}}`` (also in ``probes.json``).
     """
     from sb3_dbc import make_dmc_env
-    from sb3_dbc.analysis import collect_physics_states, render_probe, score_pixels
+    from sb3_dbc.analysis import collect_physics_states
 
     folder.mkdir(parents=True, exist_ok=True)
     index = folder / f"{task}_{image_size}px.json"
+    info: dict[str, Any] = {"paths": {}, "raw pixels": {}, "n_states": N_STATES, "n_backgrounds": N_BACKGROUNDS}
     if index.is_file():
         info = json.loads(index.read_text())
         info.setdefault("sha256", {probe: _digest(np.load(path)) for probe, path in info["paths"].items()})
-        return _check_published_probes(task, image_size, info)
+        if all(probe in info["paths"] for probe in PROBES):
+            return _check_published_probes(task, image_size, info)
     domain, name, _ = TASKS[task]
-    base = base_env_kwargs(task, image_size)
-    env = make_dmc_env(domain, name, seed=PROBE_SEED, distractor="ideal_gas", **base)
+    env = make_dmc_env(domain, name, seed=PROBE_SEED, distractor="ideal_gas", **base_env_kwargs(task, image_size))
     states = collect_physics_states(env, N_STATES, sample_every=5, actions="random", seed=PROBE_SEED)
     env.close()
-    info: dict[str, Any] = {"paths": {}, "raw pixels": {}, "n_states": N_STATES, "n_backgrounds": N_BACKGROUNDS}
-    for probe, distractor in PROBES.items():
-        env = make_dmc_env(domain, name, seed=PROBE_SEED, **base, **distractor)
-        observations = render_probe(env, states, N_BACKGROUNDS, seed=PROBE_SEED)
-        env.close()
-        path = folder / f"{task}_{image_size}px_{probe.replace(' ', '_')}.npy"
-        np.save(path, observations)
-        info["paths"][probe] = str(path)
-        info["raw pixels"][probe] = score_pixels(observations)
-        info.setdefault("sha256", {})[probe] = _digest(observations)
+    for probe in PROBES:
+        _render_probe(task, image_size, folder, probe, states, info)
     index.write_text(json.dumps(info, indent=2))
     return _check_published_probes(task, image_size, info)
+
+
+def _render_probe(task: str, image_size: int, folder: Path, probe: str, states: np.ndarray, info: dict[str, Any]) -> None:
+    """Render ``probe`` of ``task`` on ``states`` (unless ``info`` has it), save it and add it to ``info``."""
+    from sb3_dbc import make_dmc_env
+    from sb3_dbc.analysis import render_probe, score_pixels
+
+    if probe in info["paths"]:
+        return
+    domain, name, _ = TASKS[task]
+    env_kwargs, probe_kwargs = PROBES[probe]
+    env = make_dmc_env(domain, name, seed=PROBE_SEED, **base_env_kwargs(task, image_size), **env_kwargs)
+    observations = render_probe(env, states, N_BACKGROUNDS, seed=PROBE_SEED, **probe_kwargs)
+    env.close()
+    path = folder / f"{task}_{image_size}px_{probe.replace(' ', '_')}.npy"
+    np.save(path, observations)
+    info["paths"][probe] = str(path)
+    info["raw pixels"][probe] = score_pixels(observations)
+    info.setdefault("sha256", {})[probe] = _digest(observations)
 
 
 def _digest(observations: np.ndarray) -> str:
@@ -173,7 +210,7 @@ def make_specs(args: argparse.Namespace, probes: dict[str, dict[str, Any]]) -> l
                             env_kwargs=env_kwargs,
                             model_kwargs={"precision": args.precision},
                             final_episodes=args.final_episodes,
-                            probes=probes[task]["paths"],
+                            probes={probe: probes[task]["paths"][probe] for probe in SETTING_PROBES[setting]},
                             probe_freq=args.probe_freq,
                             zero_shot=ZERO_SHOT.get(setting, {}),
                         )
@@ -181,8 +218,17 @@ def make_specs(args: argparse.Namespace, probes: dict[str, dict[str, Any]]) -> l
     return specs
 
 
+def setting_of(spec: dict[str, Any]) -> str:
+    """The training setting of a stored run's spec (its env keywords beyond the task's base ones)."""
+    for setting, env_kwargs in SETTINGS.items():
+        if {key: value for key, value in spec["env_kwargs"].items() if key not in _BASE_KEYS} == env_kwargs:
+            return setting
+    raise ValueError(f"run {spec['folder']} has env_kwargs {spec['env_kwargs']} that match no setting of {list(SETTINGS)}")
+
+
 def run_name(spec: dict[str, Any]) -> str:
-    return f"{spec['domain']}-{spec['task']}_{spec['env_kwargs']['distractor']}_{spec['method']}_seed{spec['seed']}"
+    """``<task>_<setting>_<variant>_seed<N>``: the background settings' names are their distractors' names."""
+    return f"{spec['domain']}-{spec['task']}_{setting_of(spec)}_{spec['method']}_seed{spec['seed']}"
 
 
 def restore_published(specs: list[RunSpec], published: Path) -> int:
@@ -201,8 +247,8 @@ def restore_published(specs: list[RunSpec], published: Path) -> int:
 
 def report(result: dict[str, Any]) -> str:
     spec, last = result["spec"], result["invariance_curve"][-1]
-    scores = ", ".join(f"{probe} {last[probe]['score']:.3f}" for probe in PROBES)
-    setting = spec["env_kwargs"]["distractor"]
+    setting = setting_of(spec)
+    scores = ", ".join(f"{probe} {last[probe]['score']:.3f}" for probe in SETTING_PROBES[setting])
     return (
         f"{spec['domain']}-{spec['task']} {setting:>9} {spec['method']:>24} seed {spec['seed']}: {scores}; "
         f"return {result['final_return']:.1f}"
@@ -211,12 +257,11 @@ def report(result: dict[str, Any]) -> str:
 
 def _group(results: list[dict[str, Any]], task: str, setting: str, variant: str) -> list[dict[str, Any]]:
     domain, name, _ = TASKS[task]
-    distractor = SETTINGS[setting]["distractor"]
     return [
         result
         for result in results
         if (result["spec"]["domain"], result["spec"]["task"]) == (domain, name)
-        and result["spec"]["env_kwargs"]["distractor"] == distractor
+        and setting_of(result["spec"]) == setting
         and result["spec"]["method"] == variant
     ]
 
@@ -239,63 +284,73 @@ def summarize(results: list[dict[str, Any]], probes: dict[str, dict[str, Any]], 
             first = next(iter(groups.values()))[0]["spec"]
             seeds = sorted({run["spec"]["seed"] for runs in groups.values() for run in runs})
             env_steps = first["steps"] * first["env_kwargs"]["action_repeat"]
+            setting_probes = SETTING_PROBES[setting]
+            own = setting_probes[0]
             lines += [
                 f"### {task}, trained with {SETTING_LABELS[setting]}",
                 "",
                 f"{args.image_size}x{args.image_size} pixels, action repeat {first['env_kwargs']['action_repeat']}, "
                 f"{first['steps']} agent steps ({env_steps} env steps), precision {first['model_kwargs']['precision']}, "
-                f"seeds {seeds}; score on {N_STATES} random-action states x {N_BACKGROUNDS} backgrounds (lower = more "
-                "invariant), mean ± standard error over seeds.",
+                f"seeds {seeds}; score on {N_STATES} random-action states x {N_BACKGROUNDS} variations of each probe's axis "
+                "(lower = more invariant), mean ± standard error over seeds.",
                 "",
-                "| variant | runs | score, held-out video | score, ideal gas | final return | minutes per run |",
-                "|---|---|---|---|---|---|",
+                "| variant | runs | "
+                + " | ".join(f"score, {probe}" for probe in setting_probes)
+                + " | final return | minutes per run |",
+                "|---|---|" + "---|" * len(setting_probes) + "---|---|",
             ]
             table: dict[str, Any] = {}
             for variant, runs in groups.items():
-                row = {probe: mean_and_sem([run["invariance_curve"][-1][probe]["score"] for run in runs]) for probe in PROBES}
+                row = {
+                    probe: mean_and_sem([run["invariance_curve"][-1][probe]["score"] for run in runs])
+                    for probe in setting_probes
+                }
                 row["final return"] = mean_and_sem([run["final_return"] for run in runs])
                 row["minutes"] = mean_and_sem([run["seconds"] / 60 for run in runs])
                 row["runs"] = len(runs)
                 table[variant] = row
-                cells = [format_mean_sem(*row[probe], ".3f") for probe in PROBES]
+                cells = [format_mean_sem(*row[probe], ".3f") for probe in setting_probes]
                 lines.append(
                     f"| {METHOD_LABELS[variant]} | {len(runs)} | {' | '.join(cells)} | {format_mean_sem(*row['final return'])}"
                     f" | {row['minutes'][0]:.1f} |"
                 )
             untrained = {
                 probe: mean_and_sem([run["invariance_curve"][0][probe]["score"] for runs in groups.values() for run in runs])
-                for probe in PROBES
+                for probe in setting_probes
             }
             raw = probes[task]["raw pixels"]
             lines.append(
                 "| *untrained encoder (every run's first checkpoint)* | "
                 f"{sum(len(runs) for runs in groups.values())} | "
-                + " | ".join(format_mean_sem(*untrained[probe], ".3f") for probe in PROBES)
+                + " | ".join(format_mean_sem(*untrained[probe], ".3f") for probe in setting_probes)
                 + " | | |"
             )
-            lines.append("| *raw pixels* | | " + " | ".join(f"{raw[probe]['score']:.3f}" for probe in PROBES) + " | | |")
+            lines.append(
+                "| *raw pixels* | | " + " | ".join(f"{raw[probe]['score']:.3f}" for probe in setting_probes) + " | | |"
+            )
             if "sac" in table:
                 lines += ["", "Ratio of the mean score to SAC's (< 1: more invariant than SAC), and of the mean return:"]
                 for variant, row in table.items():
                     if variant != "sac":
-                        ratios = ", ".join(f"{probe} {row[probe][0] / table['sac'][probe][0]:.2f}" for probe in PROBES)
+                        ratios = ", ".join(f"{probe} {row[probe][0] / table['sac'][probe][0]:.2f}" for probe in setting_probes)
                         ret = row["final return"][0] / table["sac"]["final return"][0]
                         lines.append(f"- {METHOD_LABELS[variant]}: {ratios}; return {ret:.2f}")
                 aim = [
                     variant
                     for variant, row in table.items()
                     if variant != "sac"
-                    and row["held-out video"][0] < min(table["sac"]["held-out video"][0], untrained["held-out video"][0])
+                    and row[own][0] < min(table["sac"][own][0], untrained[own][0])
                     and row["final return"][0] >= table["sac"]["final return"][0]
                 ]
                 lines += [
                     "",
-                    "Below both SAC's and the untrained encoder's held-out-video score, with a return no lower than SAC's "
+                    f"Below both SAC's and the untrained encoder's {own.replace(' ', '-')} score, with a return no lower "
+                    "than SAC's "
                     "(by the means; in brackets, the differences to SAC in units of their combined standard error, "
                     "sqrt(se_a^2 + se_b^2)): " + ("none" if not aim else ""),
                 ]
                 for variant in aim:
-                    score = _separation(table[variant]["held-out video"], table["sac"]["held-out video"])
+                    score = _separation(table[variant][own], table["sac"][own])
                     ret = _separation(table[variant]["final return"], table["sac"]["final return"])
                     lines.append(f"- {METHOD_LABELS[variant]} (score {score}, return {ret})")
             if setting != "none":
@@ -339,10 +394,11 @@ def plot(results: list[dict[str, Any]], args: argparse.Namespace, output: Path) 
 
     paths = []
     for probe in PROBES:
+        settings = [setting for setting in args.settings if probe in SETTING_PROBES[setting]]
         curves: dict[str, dict[str, AggregateCurve]] = {}
         runs: dict[str, dict[str, list[Run]]] = {}
         for task in args.tasks:
-            for setting in args.settings:
+            for setting in settings:
                 panel = f"{task}, trained with {SETTING_LABELS[setting]}"
                 for variant in args.variants:
                     chosen = _group(results, task, setting, variant)
