@@ -549,6 +549,13 @@ def test_distractor_gallery_axis_rows(tmp_path):
 
     assert AXIS_GALLERY_SETTINGS["camera hard"] == {"camera_scale": 0.3}
     assert AXIS_GALLERY_SETTINGS["preset color_hard"] == {"difficulty": "color_hard"}
+    assert AXIS_GALLERY_SETTINGS["background easy"] == {
+        "distractor": "video",
+        "video_count": 4,
+        "floor_alpha": "dcs",
+        "background_dynamic": False,
+    }
+    assert AXIS_GALLERY_SETTINGS["background hard"]["video_count"] is None  # every video
     rows = ["stock", "color hard", "camera hard", "none"]  # the two tables' names mix
     path = distractor_gallery("reacher", "easy", rows, tmp_path / "axes.png", n_frames=1, steps_between=1, **FAST)
     assert iio.imread(path).shape[0] > 0

@@ -41,12 +41,19 @@ def _axis_settings() -> dict[str, dict[str, Any]]:
     for axis in ("color", "camera"):
         for level in ("easy", "hard"):
             settings[f"{axis} {level}"] = {f"{axis}_scale": DCS_SCALES[level]}
+    for level in ("easy", "hard"):
+        # The presets' background alone: the level's video count behind the suite's ground-plane alpha.
+        preset = DIFFICULTY_PRESETS[level]
+        settings[f"background {level}"] = {
+            key: preset[key] for key in ("distractor", "video_count", "floor_alpha", "background_dynamic")
+        }
     settings.update({f"preset {name}": {"difficulty": name} for name in DIFFICULTY_PRESETS})
     return settings
 
 
-#: Rows for the colour and camera axes: the stock scene, each axis alone at the DCS "easy" and "hard" scales
-#: (0.1, 0.3), and every ``difficulty`` preset (:data:`~sb3_dbc.envs.scene_axes.DIFFICULTY_PRESETS`).
+#: Rows for the three axes: the stock scene, colour and camera alone at the DCS "easy" and "hard" scales (0.1, 0.3),
+#: the DCS background alone at "easy" and "hard" (4 videos or all of them, the suite's floor alpha, one frame per
+#: episode), and every ``difficulty`` preset (:data:`~sb3_dbc.envs.scene_axes.DIFFICULTY_PRESETS`).
 AXIS_GALLERY_SETTINGS: dict[str, dict[str, Any]] = _axis_settings()
 
 
