@@ -1,4 +1,4 @@
-"""Resumable sweeps of CPU-scale pixel training runs (used by ``benchmarks/invariance.py`` and ``distractor_control.py``).
+"""Resumable sweeps of CPU-scale pixel training runs (``benchmarks/invariance_study.py``, ``driving.py``, ...).
 
 A sweep is a list of :class:`RunSpec`; :func:`run_sweep` trains them in worker processes (one torch thread each, so
 two workers fill a 2-core machine), writes each run's ``result.json`` (and SB3's ``evaluations.npz``) into its own
@@ -169,7 +169,14 @@ def merge_kwargs(*layers: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
-def make_model(spec: RunSpec, env: Any) -> Any:
+def make_model(spec: Any, env: Any) -> Any:
+    """The method of ``spec`` on ``env``: :data:`CPU_MODEL_KWARGS`, then the method's :data:`METHOD_KWARGS`, then
+    ``spec.model_kwargs`` (the replay capacity defaults to the whole run).
+
+    :param spec: a :class:`RunSpec`, or any spec with ``method`` (a key of :data:`METHODS`), ``seed``, ``steps`` and
+        ``model_kwargs`` (``benchmarks/driving.py``'s).
+    :param env: the training env.
+    """
     import sb3_dbc
 
     kwargs = merge_kwargs(CPU_MODEL_KWARGS, METHOD_KWARGS.get(spec.method, {}), spec.model_kwargs)
@@ -254,27 +261,29 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
     return result
 
 
-def _settings(spec: dict[str, Any]) -> dict[str, Any]:
+def _settings(spec: dict[str, Any], spec_class: type = RunSpec) -> dict[str, Any]:
     # Everything but the folder: the result is found through the folder, which may be written relative or absolute.
-    # A setting added to RunSpec after a run was stored reads as its default, so older runs still resume.
+    # A setting added to the spec class after a run was stored reads as its default, so older runs still resume.
     defaults = {
         item.name: item.default_factory() if item.default_factory is not MISSING else item.default  # type: ignore[misc]
-        for item in fields(RunSpec)
+        for item in fields(spec_class)
         if item.default is not MISSING or item.default_factory is not MISSING
     }
     return {key: value for key, value in {**defaults, **spec}.items() if key != "folder"}
 
 
-def load_result(spec: RunSpec) -> dict[str, Any] | None:
+def load_result(spec: Any) -> dict[str, Any] | None:
     """The stored ``result.json`` of ``spec``'s folder, or ``None`` when the run has not finished.
 
+    :param spec: a :class:`RunSpec` or another frozen dataclass with a ``folder`` (a benchmark's own spec class);
+        its fields are the settings compared with the stored run's ``"spec"``.
     :raises ValueError: the stored run had other settings (its folder aside).
     """
     path = Path(spec.folder) / "result.json"
     if not path.is_file():
         return None
     result = json.loads(path.read_text())
-    if _settings(result["spec"]) != _settings(json.loads(json.dumps(asdict(spec)))):
+    if _settings(result["spec"], type(spec)) != _settings(json.loads(json.dumps(asdict(spec))), type(spec)):
         raise ValueError(
             f"{path} was written by a run with other settings; delete it (or use another --output) to rerun: "
             f"stored {result['spec']}, asked {asdict(spec)}"
@@ -283,15 +292,16 @@ def load_result(spec: RunSpec) -> dict[str, Any] | None:
 
 
 def run_sweep(
-    specs: Sequence[RunSpec],
+    specs: Sequence[Any],
     workers: int,
     report: Callable[[dict[str, Any]], str],
-    run: Callable[[RunSpec], dict[str, Any]] = train_run,
+    run: Callable[[Any], dict[str, Any]] = train_run,
 ) -> list[dict[str, Any]]:
     """
     Train every spec that has no result yet, ``workers`` at a time, printing ``report(result)`` as runs finish.
 
-    :param specs: the runs.
+    :param specs: the runs: :class:`RunSpec` objects, or another spec class that ``run`` trains (see
+        :func:`load_result`; ``benchmarks/state_distractors.py`` and ``driving.py`` have their own).
     :param workers: runs at once, each in its own spawned process.
     :param report: one line about a result, printed for stored and new results.
     :param run: what trains one spec in a worker and writes its ``result.json`` (a picklable, module-level
