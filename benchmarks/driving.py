@@ -327,7 +327,7 @@ def train_driving_run(spec: DrivingRunSpec) -> dict[str, Any]:
         eval_seconds=time.perf_counter() - eval_start,
         seconds=time.perf_counter() - start,
     )
-    (folder / "result.json").write_text(json.dumps(result, indent=1))
+    (folder / "result.json").write_text(json.dumps(result))
     return result
 
 
@@ -623,7 +623,7 @@ def main(argv: list[str] | None = None) -> None:
         runs_out = PUBLISHED / "runs"
         runs_out.mkdir(parents=True, exist_ok=True)
         for result in results:
-            (runs_out / f"{Path(result['spec']['folder']).name}.json").write_text(json.dumps(result, indent=1))
+            (runs_out / f"{Path(result['spec']['folder']).name}.json").write_text(json.dumps(result))
         for path in [output / "summary.md", output / "summary.json", *([figure] if figure else [])]:
             shutil.copy(path, PUBLISHED / path.name)
         print(f"published to {PUBLISHED}")
