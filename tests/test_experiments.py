@@ -127,6 +127,20 @@ def test_a_run_stored_before_a_setting_existed_resumes_with_its_default(tmp_path
         RunSpec(**{**sweep.asdict(spec), "probe_freq": -1})
 
 
+def test_a_run_stored_in_another_clone_resumes_with_its_probes_found_by_file_name(tmp_path):
+    spec, _ = specs_in(tmp_path)
+    spec = RunSpec(**{**sweep.asdict(spec), "probes": {"held-out video": "/elsewhere/probes/task_video.npy"}})
+    fake_run(spec)
+    here = RunSpec(**{**sweep.asdict(spec), "probes": {"held-out video": str(tmp_path / "probes" / "task_video.npy")}})
+    assert load_result(here)["final_return"] == 0.0
+    other_file = RunSpec(**{**sweep.asdict(spec), "probes": {"held-out video": "/elsewhere/probes/task_gas.npy"}})
+    with pytest.raises(ValueError, match="written by a run with other settings"):
+        load_result(other_file)
+    other_name = RunSpec(**{**sweep.asdict(spec), "probes": {"ideal gas": "/elsewhere/probes/task_video.npy"}})
+    with pytest.raises(ValueError, match="written by a run with other settings"):
+        load_result(other_name)
+
+
 def test_every_method_names_a_class_of_the_package():
     import sb3_dbc
 

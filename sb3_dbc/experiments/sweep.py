@@ -263,13 +263,18 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
 
 def _settings(spec: dict[str, Any], spec_class: type = RunSpec) -> dict[str, Any]:
     # Everything but the folder: the result is found through the folder, which may be written relative or absolute.
+    # (Nor the probes' folders: see below.)
     # A setting added to the spec class after a run was stored reads as its default, so older runs still resume.
     defaults = {
         item.name: item.default_factory() if item.default_factory is not MISSING else item.default  # type: ignore[misc]
         for item in fields(spec_class)
         if item.default is not MISSING or item.default_factory is not MISSING
     }
-    return {key: value for key, value in {**defaults, **spec}.items() if key != "folder"}
+    settings = {key: value for key, value in {**defaults, **spec}.items() if key != "folder"}
+    if isinstance(settings.get("probes"), dict):
+        # Probes are found by file name: a clone elsewhere renders (and checks) the same files under another folder.
+        settings["probes"] = {name: Path(path).name for name, path in settings["probes"].items()}
+    return settings
 
 
 def load_result(spec: Any) -> dict[str, Any] | None:
