@@ -18,9 +18,13 @@ Targets: with ``render_quality="fast"`` every distractor env is faster than plai
 
 The colour and camera axes (scale 0.3, dynamic: the walks run every step) and the difficulty presets
 (:data:`~sb3_dbc.envs.scene_axes.DIFFICULTY_PRESETS`: "easy", "medium", "hard" set every axis) get rows
-of their own; their target is to cost close to nothing beyond the render: the "vs none" column is
-their median ratio to "none" of the same render quality, which should stay within 1.05 for colour
-and camera.
+of their own; their target is to cost close to nothing beyond the render. The "vs none" column is their
+median ratio to "none" of the same render quality; it also holds what the render of other views costs (a moved
+camera draws other geometry at another cost) and, under load, a few percent of noise. So the cost beyond the
+render is measured twice, each with the target <= 1.05 (5%): the "camera_1e-6" row runs the camera code every
+step at scale 1e-6 (the stock view, so the "none" render), and the colour and camera code is timed alone (its
+``step`` and ``info`` per agent step, no render) against the "none" step. The "camera" row (scale 0.3) has no
+verdict: the gap between it and "camera_1e-6" is the render of the moved views.
 
 Usage::
 
@@ -44,6 +48,7 @@ from dm_control import suite  # noqa: E402
 from dm_control.mujoco.engine import Camera  # noqa: E402
 
 from sb3_dbc import make_dmc_env  # noqa: E402
+from sb3_dbc.envs.scene_axes import SceneDistraction  # noqa: E402
 
 DISTRACTORS = ("none", "ideal_gas", "video")
 QUALITIES = ("default", "fast")
@@ -51,6 +56,9 @@ QUALITIES = ("default", "fast")
 AXES = {
     "color": {"color_scale": 0.3, "color_dynamic": True},
     "camera": {"camera_scale": 0.3, "camera_dynamic": True},
+    # A control: the camera code runs every step, but at a scale this small the view is the stock one, so the
+    # render is the "none" one (scale 0 would switch the axis off).
+    "camera_1e-6": {"camera_scale": 1e-6, "camera_dynamic": True},
     "easy": {"difficulty": "easy"},
     "medium": {"difficulty": "medium"},
     "hard": {"difficulty": "hard"},
@@ -120,14 +128,33 @@ def ours(domain: str, task: str, size: int, action_repeat: int, seed: int, **kwa
                 env.reset()
         return time.perf_counter() - start
 
+    run.env = env  # type: ignore[attr-defined]  # for axis_code_ms
     return run
+
+
+def axis_code_ms(env, calls: int = 2000) -> float:
+    """Milliseconds per agent step spent in the colour / camera code itself (every axis's ``step`` and the ``info``
+    it adds), without the render: a moved camera or new colours also change what the renderer draws, which the
+    whole-step rows include and this does not."""
+    wrapper = env
+    while not isinstance(wrapper, SceneDistraction):
+        wrapper = wrapper.env
+    start = time.perf_counter()
+    for _ in range(calls):
+        for _, axis in wrapper.axes:
+            axis.step()
+        wrapper._info({})
+    return 1000.0 * (time.perf_counter() - start) / calls
 
 
 def _target(name: str, peer_name: str, ratio: float, vs_none: list[float]) -> str:
     """The target column of a row (ratios are to the peer; ``vs_none`` to "none" of the same quality)."""
     if vs_none:
         against_none = statistics.median(vs_none)
-        verdict = ("ok" if against_none <= 1.05 else "MISSED") if name.split()[0] in ("color", "camera") else ""
+        axis = name.split()[0]
+        if axis == "camera":  # other views render at another cost: what the control row isolates
+            return f"vs none {against_none:.2f} (moved views: the render differs)"
+        verdict = ("ok" if against_none <= 1.05 else "MISSED") if axis in ("color", "camera_1e-6") else ""
         return f"vs none {against_none:.2f} {verdict}".rstrip()
     if name == peer_name:
         return "peer"
@@ -165,10 +192,10 @@ def main() -> None:
     for quality in qualities:
         for distractor in DISTRACTORS:
             extra = videos if distractor == "video" else {}
-            timers[f"{distractor:9s} {quality}"] = ours(*common, distractor=distractor, render_quality=quality, **extra)
+            timers[f"{distractor:11s} {quality}"] = ours(*common, distractor=distractor, render_quality=quality, **extra)
         for axis, kwargs in AXES.items():
             extra = videos if "difficulty" in kwargs else {}
-            timers[f"{axis:9s} {quality}"] = ours(*common, render_quality=quality, **kwargs, **extra)
+            timers[f"{axis:11s} {quality}"] = ours(*common, render_quality=quality, **kwargs, **extra)
 
     for run in timers.values():  # warm-up: GL contexts, caches, first decode
         run(10)
@@ -186,7 +213,7 @@ def main() -> None:
             ratios[name].append(value / block[peer_name])
             quality = name.rsplit(" ", 1)[-1]
             if name.split()[0] in AXES:
-                vs_none[name].append(value / block[f"{'none':9s} {quality}"])
+                vs_none[name].append(value / block[f"{'none':11s} {quality}"])
 
     print(
         f"{args.domain}-{args.task}, {args.image_size}x{args.image_size}, action_repeat={args.action_repeat}, "
@@ -198,6 +225,14 @@ def main() -> None:
         ratio = statistics.median(ratios[name])
         target = _target(name, peer_name, ratio, vs_none[name])
         print(f"{name:36s} {value:8.2f} {ratio:6.2f}  {target}")
+    print("\nthe colour / camera code alone (axis steps and info, no render), per agent step:")
+    for quality in qualities:
+        none_ms = statistics.median(times[f"{'none':11s} {quality}"])
+        for axis in ("color", "camera"):
+            cost = axis_code_ms(timers[f"{axis:11s} {quality}"].env)
+            share = cost / none_ms
+            verdict = "ok" if share <= 0.05 else "MISSED"
+            print(f"{axis:9s} {quality:7s} {cost:8.3f} ms = {100 * share:.1f}% of 'none {quality}' (target <= 5%) {verdict}")
 
 
 if __name__ == "__main__":
