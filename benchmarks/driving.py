@@ -90,6 +90,7 @@ from sb3_dbc.experiments.sweep import (
     limit_threads,
     load_result,
     merge_kwargs,
+    restore_published,
     run_sweep,
 )
 
@@ -366,18 +367,9 @@ def make_specs(args: argparse.Namespace) -> list[DrivingRunSpec]:
     ]
 
 
-def restore_published(specs: list[DrivingRunSpec], published: Path) -> int:
-    """Put the committed per-run summaries (``--publish``) back into the run folders, so that a fresh clone resumes
-    the sweep; :func:`~sb3_dbc.experiments.sweep.load_result` still checks their settings."""
-    restored = 0
-    for spec in specs:
-        stored = published / f"{Path(spec.folder).name}.json"
-        target = Path(spec.folder) / "result.json"
-        if stored.is_file() and not target.is_file():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy(stored, target)
-            restored += 1
-    return restored
+def run_name(spec: DrivingRunSpec) -> str:
+    """A run's file name in ``docs/results/driving/runs/`` (without ``.json``): its folder's name."""
+    return Path(spec.folder).name
 
 
 def report(result: dict[str, Any]) -> str:
@@ -596,7 +588,8 @@ def main(argv: list[str] | None = None) -> None:
     start = time.perf_counter()
     specs = make_specs(args)
     if Path(args.output).resolve() == OUTPUT.resolve():  # the committed runs belong to the default folder only
-        print(f"{restore_published(specs, PUBLISHED / 'runs')} runs restored from {PUBLISHED / 'runs'}")
+        restored = restore_published(specs, PUBLISHED / "runs", run_name)
+        print(f"{restored} runs restored from {PUBLISHED / 'runs'}")
     if args.summary_only:
         results = [result for result in (load_result(spec) for spec in specs) if result is not None]
     else:

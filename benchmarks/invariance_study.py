@@ -47,7 +47,16 @@ import numpy as np
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
-from sb3_dbc.experiments.sweep import METHOD_LABELS, METHODS, RunSpec, describe_machine, limit_threads, load_result, run_sweep
+from sb3_dbc.experiments.sweep import (
+    METHOD_LABELS,
+    METHODS,
+    RunSpec,
+    describe_machine,
+    limit_threads,
+    load_result,
+    restore_published,
+    run_sweep,
+)
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "invariance_study"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "invariance_study"
@@ -229,20 +238,6 @@ def setting_of(spec: dict[str, Any]) -> str:
 def run_name(spec: dict[str, Any]) -> str:
     """``<task>_<setting>_<variant>_seed<N>``: the background settings' names are their distractors' names."""
     return f"{spec['domain']}-{spec['task']}_{setting_of(spec)}_{spec['method']}_seed{spec['seed']}"
-
-
-def restore_published(specs: list[RunSpec], published: Path) -> int:
-    """Put the committed per-run summaries (``--publish``) back into the run folders, so that a fresh clone resumes
-    the grid instead of rerunning it; :func:`~sb3_dbc.experiments.sweep.load_result` still checks their settings."""
-    restored = 0
-    for spec in specs:
-        stored = published / f"{run_name(asdict(spec))}.json"
-        target = Path(spec.folder) / "result.json"
-        if stored.is_file() and not target.is_file():
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy(stored, target)
-            restored += 1
-    return restored
 
 
 def report(result: dict[str, Any]) -> str:
@@ -455,7 +450,8 @@ def main() -> None:
     probes = {task: build_probes(task, args.image_size, output / "probes") for task in args.tasks}
     specs = make_specs(args, probes)
     if not args.quick:
-        print(f"{restore_published(specs, PUBLISHED / 'runs')} runs restored from {PUBLISHED / 'runs'}")
+        restored = restore_published(specs, PUBLISHED / "runs", lambda spec: run_name(asdict(spec)))
+        print(f"{restored} runs restored from {PUBLISHED / 'runs'}")
     if args.summary_only:
         results = [result for result in (load_result(spec) for spec in specs) if result is not None]
     else:

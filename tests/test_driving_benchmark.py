@@ -90,7 +90,7 @@ def test_runs_resume_refuse_other_settings_and_publish(tmp_path, capsys):
     for result in results:
         (published / f"{Path(result['spec']['folder']).name}.json").write_text(json.dumps(result))
     fresh = [replace(spec, folder=str(tmp_path / "fresh" / Path(spec.folder).name)) for spec in (zero, learner)]
-    assert driving.restore_published(fresh, published) == 2
+    assert driving.restore_published(fresh, published, driving.run_name) == 2
     assert load_result(fresh[1])["metrics"] == results[1]["metrics"]
     args = driving.parse_arguments(["--methods", "dbcsac", "zero", "--output", str(tmp_path)])
     text, summary = driving.summarize(results, args, "header")

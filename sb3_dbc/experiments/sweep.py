@@ -26,6 +26,7 @@ import json
 import multiprocessing
 import os
 import platform
+import shutil
 import statistics
 import time
 from collections.abc import Callable, Sequence
@@ -294,6 +295,26 @@ def load_result(spec: Any) -> dict[str, Any] | None:
             f"stored {result['spec']}, asked {asdict(spec)}"
         )
     return result
+
+
+def restore_published(specs: Sequence[Any], published: str | os.PathLike, name: Callable[[Any], str]) -> int:
+    """Put committed per-run summaries back into the run folders, so that a fresh clone resumes a sweep instead of
+    rerunning it; :func:`load_result` still checks their settings when the sweep loads them.
+
+    :param specs: the sweep's specs (anything with a ``folder``).
+    :param published: the folder of the committed summaries, one ``<name(spec)>.json`` per run.
+    :param name: a spec's file name there, without ``.json``.
+    :return: how many were restored (a run folder that already has its ``result.json`` is left as it is).
+    """
+    restored = 0
+    for spec in specs:
+        stored = Path(published) / f"{name(spec)}.json"
+        target = Path(spec.folder) / "result.json"
+        if stored.is_file() and not target.is_file():
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(stored, target)
+            restored += 1
+    return restored
 
 
 def run_sweep(
