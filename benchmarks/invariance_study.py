@@ -328,8 +328,9 @@ def summarize(results: list[dict[str, Any]], probes: dict[str, dict[str, Any]], 
                 for variant, row in table.items():
                     if variant != "sac":
                         ratios = ", ".join(f"{probe} {row[probe][0] / table['sac'][probe][0]:.2f}" for probe in setting_probes)
-                        ret = row["final return"][0] / table["sac"]["final return"][0]
-                        lines.append(f"- {METHOD_LABELS[variant]}: {ratios}; return {ret:.2f}")
+                        sac_return = table["sac"]["final return"][0]
+                        ret = f"{row['final return'][0] / sac_return:.2f}" if sac_return else "n/a (SAC's is 0)"
+                        lines.append(f"- {METHOD_LABELS[variant]}: {ratios}; return {ret}")
                 aim = [
                     variant
                     for variant, row in table.items()
@@ -353,7 +354,7 @@ def summarize(results: list[dict[str, Any]], probes: dict[str, dict[str, Any]], 
                 kept = {
                     variant: table[variant]["final return"][0] / np.mean([run["final_return"] for run in runs])
                     for variant, runs in clean.items()
-                    if runs
+                    if runs and np.mean([run["final_return"] for run in runs]) != 0
                 }
                 if kept:
                     lines += [
@@ -375,11 +376,43 @@ def summarize(results: list[dict[str, Any]], probes: dict[str, dict[str, Any]], 
                         continue
                     value = mean_and_sem([run["zero_shot"][name]["final_return"] for run in runs])
                     table[variant][f"zero-shot {name}"] = value
-                    ratio = value[0] / table[variant]["final return"][0]
-                    lines.append(f"- {METHOD_LABELS[variant]}: {format_mean_sem(*value)} ({ratio:.2f})")
+                    trained = table[variant]["final return"][0]
+                    ratio = f"{value[0] / trained:.2f}" if trained else "n/a"
+                    lines.append(f"- {METHOD_LABELS[variant]}: {format_mean_sem(*value)} ({ratio})")
             lines.append("")
-            summary[f"{task}/{setting}"] = {"table": table, "untrained": untrained, "raw pixels": raw, "seeds": seeds}
+            summary[f"{task}/{setting}"] = {
+                "table": table,
+                "untrained": untrained,
+                "raw pixels": raw,
+                "seeds": seeds,
+                "aim": aim if "sac" in table else [],
+            }
+    lines += _aim_across_tasks(summary, args)
     return "\n".join(lines), summary
+
+
+def _aim_across_tasks(summary: dict[str, Any], args: argparse.Namespace) -> list[str]:
+    """Per setting with more than one task: the variants that meet the aim on every task (by the means)."""
+    lines = []
+    for setting in args.settings:
+        tasks = [task for task in args.tasks if f"{task}/{setting}" in summary]
+        if len(tasks) < 2:
+            continue
+        own = SETTING_PROBES[setting][0]
+        met = {task: set(summary[f"{task}/{setting}"]["aim"]) for task in tasks}
+        everywhere = [variant for variant in args.variants if all(variant in met[task] for task in tasks)]
+        lines += [
+            f"### Across tasks, trained with {SETTING_LABELS[setting]}",
+            "",
+            f"Variants below both SAC's and the untrained encoder's {own.replace(' ', '-')} score with a return no lower "
+            f"than SAC's on every one of {', '.join(tasks)} (by the means): "
+            + (", ".join(METHOD_LABELS[variant] for variant in everywhere) or "none"),
+        ]
+        for task in tasks:
+            names = [METHOD_LABELS[variant] for variant in args.variants if variant in met[task]]
+            lines.append(f"- {task}: {', '.join(names) or 'none'}")
+        lines.append("")
+    return lines
 
 
 def plot(results: list[dict[str, Any]], args: argparse.Namespace, output: Path) -> list[Path]:
