@@ -66,6 +66,7 @@ TASKS = {
     "cartpole-swingup": ("cartpole", "swingup", 8),
     "finger-spin": ("finger", "spin", 2),
     "walker-walk": ("walker", "walk", 2),
+    "walker-stand": ("walker", "stand", 2),
     "reacher-easy": ("reacher", "easy", 4),
     "cheetah-run": ("cheetah", "run", 4),
 }
