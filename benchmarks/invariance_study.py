@@ -64,6 +64,7 @@ PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "invarian
 #: task -> (domain, task, action repeat: PlaNet's per-domain values, as in the SAC-AE/CURL/DrQ literature).
 TASKS = {
     "cartpole-swingup": ("cartpole", "swingup", 8),
+    "cartpole-balance": ("cartpole", "balance", 8),
     "finger-spin": ("finger", "spin", 2),
     "walker-walk": ("walker", "walk", 2),
     "walker-stand": ("walker", "stand", 2),
