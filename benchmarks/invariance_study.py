@@ -17,10 +17,11 @@ states for every method and checkpoint), each rendered under 6 backgrounds of
 
 The score (:func:`sb3_dbc.analysis.score_observations`) is the mean L1 distance between latents of one state under
 different backgrounds over the mean L1 distance between latents of different states under one background: lower is
-more invariant, and only ratios compare encoders. Each table prints the reference rows (the raw pixels, and the
-untrained encoder: the mean of every run's first checkpoint), the final return (deterministic policy, 10 episodes of
-a fresh env of the training setting), each variant's ratio to SAC with the same encoder, the return kept under a
-distractor (when the ``none`` runs exist) and the run time; a figure shows the scores over environment steps.
+more invariant, and only ratios compare encoders. Each table prints the reference rows (the raw pixels, the
+untrained encoder: the mean of every run's first checkpoint, and the return of uniform random actions), the final
+return (deterministic policy, 10 episodes of a fresh env of the training setting), each variant's ratio to SAC with
+the same encoder, the return kept under a distractor (when the ``none`` runs exist) and the run time; a figure shows
+the scores over environment steps.
 
 The aim: a variant whose held-out-video score is below both SAC's and the untrained encoder's over 3 seeds, with a
 return no lower than SAC's.
@@ -182,6 +183,29 @@ def _render_probe(task: str, image_size: int, folder: Path, probe: str, states: 
     info.setdefault("sha256", {})[probe] = _digest(observations)
 
 
+def random_action_returns(task: str, episodes: int = 10) -> list[float]:
+    """Returns of uniform random actions held for the task's action repeat (seeded): what a policy that learned
+    nothing gets, to read the trained returns against. From states (no render), so it costs seconds."""
+    from dm_control import suite
+
+    domain, name, repeat = TASKS[task]
+    env = suite.load(domain, name, task_kwargs={"random": PROBE_SEED})
+    spec = env.action_spec()
+    rng = np.random.default_rng(PROBE_SEED)
+    returns = []
+    for _ in range(episodes):
+        timestep, total = env.reset(), 0.0
+        while not timestep.last():
+            action = rng.uniform(spec.minimum, spec.maximum)
+            for _ in range(repeat):
+                timestep = env.step(action)
+                total += float(timestep.reward or 0.0)
+                if timestep.last():
+                    break
+        returns.append(total)
+    return returns
+
+
 def _digest(observations: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(observations).tobytes()).hexdigest()
 
@@ -269,6 +293,29 @@ def _separation(a: tuple[float, float], b: tuple[float, float]) -> str:
     return f"{(a[0] - b[0]) / combined:+.1f} SE" if combined > 0 and np.isfinite(combined) else "n/a"
 
 
+def _reference_rows(
+    groups: dict[str, list[dict[str, Any]]], setting_probes: tuple[str, ...], raw: dict[str, Any], task: str, spec: dict
+) -> tuple[dict[str, tuple[float, float]], tuple[float, float], list[str]]:
+    """The reference rows of a table: the untrained encoder (every run's first checkpoint), the raw pixels and the
+    return of uniform random actions; returns (untrained scores, random-action return, the table lines)."""
+    untrained = {
+        probe: mean_and_sem([run["invariance_curve"][0][probe]["score"] for runs in groups.values() for run in runs])
+        for probe in setting_probes
+    }
+    returns = random_action_returns(task, spec["final_episodes"])
+    random_return = mean_and_sem(returns)
+    rows = [
+        f"| *untrained encoder (every run's first checkpoint)* | {sum(len(runs) for runs in groups.values())} | "
+        + " | ".join(format_mean_sem(*untrained[probe], ".3f") for probe in setting_probes)
+        + " | | |",
+        "| *raw pixels* | | " + " | ".join(f"{raw[probe]['score']:.3f}" for probe in setting_probes) + " | | |",
+        f"| *uniform random actions ({len(returns)} episodes, no training)* | | "
+        + " | " * len(setting_probes)
+        + f"{format_mean_sem(*random_return)} | |",
+    ]
+    return untrained, random_return, rows
+
+
 def summarize(results: list[dict[str, Any]], probes: dict[str, dict[str, Any]], args: argparse.Namespace) -> tuple[str, dict]:
     lines: list[str] = []
     summary: dict[str, Any] = {}
@@ -311,20 +358,9 @@ def summarize(results: list[dict[str, Any]], probes: dict[str, dict[str, Any]], 
                     f"| {METHOD_LABELS[variant]} | {len(runs)} | {' | '.join(cells)} | {format_mean_sem(*row['final return'])}"
                     f" | {row['minutes'][0]:.1f} |"
                 )
-            untrained = {
-                probe: mean_and_sem([run["invariance_curve"][0][probe]["score"] for runs in groups.values() for run in runs])
-                for probe in setting_probes
-            }
+            untrained, random_return, rows = _reference_rows(groups, setting_probes, probes[task]["raw pixels"], task, first)
             raw = probes[task]["raw pixels"]
-            lines.append(
-                "| *untrained encoder (every run's first checkpoint)* | "
-                f"{sum(len(runs) for runs in groups.values())} | "
-                + " | ".join(format_mean_sem(*untrained[probe], ".3f") for probe in setting_probes)
-                + " | | |"
-            )
-            lines.append(
-                "| *raw pixels* | | " + " | ".join(f"{raw[probe]['score']:.3f}" for probe in setting_probes) + " | | |"
-            )
+            lines += rows
             if "sac" in table:
                 lines += ["", "Ratio of the mean score to SAC's (< 1: more invariant than SAC), and of the mean return:"]
                 for variant, row in table.items():
@@ -388,6 +424,7 @@ def summarize(results: list[dict[str, Any]], probes: dict[str, dict[str, Any]], 
                 "raw pixels": raw,
                 "seeds": seeds,
                 "aim": aim if "sac" in table else [],
+                "random actions return": random_return,
             }
     lines += _aim_across_tasks(summary, args)
     return "\n".join(lines), summary
