@@ -124,6 +124,7 @@ VARIANTS = (
     "dbcsac_c05_shift",
 )
 N_STATES, N_BACKGROUNDS, PROBE_SEED = 64, 6, 12345
+DEFAULT_STEPS = 4000  # agent steps per run
 #: Zero-shot generalisation (the paper's generalisation figure): models trained with ideal gas are also evaluated,
 #: unchanged, with natural video (the held-out photographs).
 ZERO_SHOT: dict[str, dict[str, dict[str, Any]]] = {
@@ -226,8 +227,14 @@ def _check_published_probes(task: str, image_size: int, info: dict[str, Any]) ->
     return info
 
 
+def steps_suffix(steps: int) -> str:
+    """Run folders, per-run JSON and summaries of another budget than the default carry it in their names."""
+    return "" if steps == DEFAULT_STEPS else f"_{steps}steps"
+
+
 def make_specs(args: argparse.Namespace, probes: dict[str, dict[str, Any]]) -> list[RunSpec]:
     specs = []
+    suffix = steps_suffix(args.steps)
     for task in args.tasks:
         domain, name, _ = TASKS[task]
         for setting in args.settings:
@@ -241,7 +248,7 @@ def make_specs(args: argparse.Namespace, probes: dict[str, dict[str, Any]]) -> l
                             task=name,
                             seed=seed,
                             steps=args.steps,
-                            folder=str(Path(args.output) / task / setting / f"{variant}_seed{seed}"),
+                            folder=str(Path(args.output) / task / setting / f"{variant}_seed{seed}{suffix}"),
                             env_kwargs=env_kwargs,
                             model_kwargs={"precision": args.precision},
                             final_episodes=args.final_episodes,
@@ -262,8 +269,11 @@ def setting_of(spec: dict[str, Any]) -> str:
 
 
 def run_name(spec: dict[str, Any]) -> str:
-    """``<task>_<setting>_<variant>_seed<N>``: the background settings' names are their distractors' names."""
-    return f"{spec['domain']}-{spec['task']}_{setting_of(spec)}_{spec['method']}_seed{spec['seed']}"
+    """``<task>_<setting>_<variant>_seed<N>[_<steps>steps]``: the background settings' names are their distractors'
+    names; the steps only for another budget than the default."""
+    return (
+        f"{spec['domain']}-{spec['task']}_{setting_of(spec)}_{spec['method']}_seed{spec['seed']}{steps_suffix(spec['steps'])}"
+    )
 
 
 def report(result: dict[str, Any]) -> str:
@@ -481,7 +491,7 @@ def plot(results: list[dict[str, Any]], args: argparse.Namespace, output: Path) 
                         Run(label, panel, Path(run["spec"]["folder"]), run["spec"]["seed"], repeat) for run in chosen
                     ]
         if curves:
-            path = output / f"invariance_curves_{probe.replace(' ', '_')}.png"
+            path = output / f"invariance_curves_{probe.replace(' ', '_')}{steps_suffix(args.steps)}.png"
             paths.append(
                 plot_learning_curves(
                     curves,
@@ -501,7 +511,12 @@ def main() -> None:
     parser.add_argument("--settings", nargs="+", default=["video"], choices=list(SETTINGS))
     parser.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(METHODS))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--steps", type=int, default=4000, help="agent steps per run (default 4000)")
+    parser.add_argument(
+        "--steps",
+        type=int,
+        default=DEFAULT_STEPS,
+        help=f"agent steps per run (default {DEFAULT_STEPS}; another budget's runs and summaries carry it in their names)",
+    )
     parser.add_argument("--probe-freq", type=int, default=500, help="agent steps between invariance checkpoints")
     parser.add_argument("--image-size", type=int, default=32)
     parser.add_argument("--precision", default="bf16", choices=["float32", "bf16", "auto"])
@@ -537,8 +552,10 @@ def main() -> None:
     )
     text = f"{header}\n\n{text}"
     print(text)
-    (output / "summary.md").write_text(text + "\n")
-    (output / "summary.json").write_text(json.dumps({"args": vars(args), "summary": summary}, indent=2))
+    suffix = steps_suffix(args.steps)
+    summary_md, summary_json = output / f"summary{suffix}.md", output / f"summary{suffix}.json"
+    summary_md.write_text(text + "\n")
+    summary_json.write_text(json.dumps({"args": vars(args), "summary": summary}, indent=2))
     figures = plot(results, args, output) if results else []
     for figure in figures:
         print(f"figure: {figure}")
@@ -549,7 +566,7 @@ def main() -> None:
         runs_out.mkdir(exist_ok=True)
         for result in results:
             (runs_out / f"{run_name(result['spec'])}.json").write_text(json.dumps(result, indent=1))
-        for path in [output / "summary.md", output / "summary.json", *figures]:
+        for path in [summary_md, summary_json, *figures]:
             shutil.copy(path, PUBLISHED / path.name)
         (PUBLISHED / "probes").mkdir(exist_ok=True)
         for task, info in probes.items():
