@@ -5,7 +5,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,6 +12,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 
 import pytest  # noqa: E402
 import torch as th  # noqa: E402
+from benchmark_modules import load_benchmark
 
 from sb3_dbc.experiments.sweep import load_result, run_sweep  # noqa: E402
 
@@ -20,21 +20,12 @@ HAS_HIGHWAY = importlib.util.find_spec("highway_env") is not None
 needs_highway = pytest.mark.skipif(not HAS_HIGHWAY, reason='highway-env is not installed (pip install "sb3-dbc[driving]")')
 
 
-def load_benchmark():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "driving.py"
-    spec = importlib.util.spec_from_file_location("driving_benchmark", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
 def refuse_to_run(spec) -> dict:
     raise AssertionError(f"{spec.folder} has a result and must not run again")
 
 
 def test_the_default_configuration_and_the_quick_one(tmp_path):
-    driving = load_benchmark()
+    driving = load_benchmark("driving")
     args = driving.parse_arguments(["--output", str(tmp_path)])
     assert (args.steps, args.image_size, args.batch_size, args.net_arch) == (15000, [48, 96], 64, [256, 256])
     assert args.precision == "bf16"
@@ -57,7 +48,7 @@ def test_the_default_configuration_and_the_quick_one(tmp_path):
 
 @needs_highway
 def test_runs_resume_refuse_other_settings_and_publish(tmp_path, capsys):
-    driving = load_benchmark()
+    driving = load_benchmark("driving")
     small = {"image_size": (40, 80), "eval_episodes": 2, "eval_envs": 2}
     zero = driving.DrivingRunSpec("zero", 0, 0, str(tmp_path / "out" / "zero_seed0"), **small)
     learner = driving.DrivingRunSpec(

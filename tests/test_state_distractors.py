@@ -1,14 +1,12 @@
 """StateDistractorWrapper (the distractor kinds, seeding, errors) and state_invariance_score on known encoders."""
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
+from benchmark_modules import load_benchmark
 
 from sb3_dbc.analysis import record_true_states, state_invariance_score
 from sb3_dbc.envs import STATE_DISTRACTOR_KINDS, StateDistractorWrapper
@@ -184,17 +182,8 @@ def test_score_bad_arguments():
         state_invariance_score(3, env, states)
 
 
-def load_benchmark():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "state_distractors.py"
-    spec = importlib.util.spec_from_file_location("state_distractors_benchmark", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # dataclasses look their module up there
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_benchmark_run_smoke(tmp_path):
-    benchmark = load_benchmark()
+    benchmark = load_benchmark("state_distractors")
     threads = th.get_num_threads()
     spec = benchmark.StateRunSpec(
         method="dbcsac", seed=0, steps=150, folder=str(tmp_path / "dbcsac_seed0"), learning_starts=50, final_episodes=1
