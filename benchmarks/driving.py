@@ -25,13 +25,11 @@ CPU-sized configuration (the default): 48x96 images (60 m of road across the wid
 actor/critic MLPs [256, 256], ``precision="bf16"`` (at parity with float32 from pixels, ``docs/precision.md``),
 15000 agent steps per run (the first 1000 random; replay capacity = the budget, one frame per transition), 100 final
 evaluation episodes, a learning-curve evaluation every 2500 agent steps (10 episodes), two runs at a time (one torch
-thread each). Timing (``--steps 1300 --learning-starts 1000``: 300 updates, one run at a time under ``nice -n 19``
-on our 2-core Xeon while another sweep's two training workers ran; the run got about 0.95 of a core): 139 s per 1000
-agent steps once updating for DBCSAC, 109 s for SAC; the 1000 random steps about 15 s; evaluation 9-10 ms per agent
-step. Estimate per run, evaluation included: about 36 min for DBCSAC (either discount), 29 min for SAC; with two
-workers, about 1.6 hours of wall time for 3 seeds of ``dbcsac`` and ``sac``, about 2.5 hours for the default three
-learners (the references take a few minutes). These timings were taken on a loaded machine, so they are if anything
-pessimistic. The authors' scale: ``--image-size 64 128 --batch-size 128 --net-arch 1024 1024 --precision float32``
+thread each). Measured in the full sweep (``docs/results/driving/summary.md``, two runs at a time on our 2-core Xeon):
+112-116 s per 1000 agent steps once updating for DBCSAC (either discount), 82 s for SAC; 27-28 min per DBCSAC run and
+20.5 min per SAC run, evaluation included; 122.3 min of wall time for the default grid (3 seeds of the three
+learners and the two references). The authors' scale:
+``--image-size 64 128 --batch-size 128 --net-arch 1024 1024 --precision float32``
 (the previous defaults, then with ``--steps 5000``: an estimated 6-12 hours for 3 seeds x 2 methods here).
 
 After training, each agent drives ``--eval-episodes`` episodes (deterministic policy; episode k starts from
@@ -599,9 +597,11 @@ def main(argv: list[str] | None = None) -> None:
         return
     wall = (time.perf_counter() - start) / 60
     run_minutes = sum(result["seconds"] for result in results) / 60
+    # a summary-only call trains nothing: its wall time says nothing about the sweep's
+    timing = "summarised from the stored runs" if args.summary_only else f"this call's wall time {wall:.1f} min"
     header = (
-        f"{len(results)} of {len(specs)} runs stored; {run_minutes:.1f} min of run time; this call's wall time {wall:.1f} "
-        f"min; machine: {describe_machine()}, {args.workers} runs at a time."
+        f"{len(results)} of {len(specs)} runs stored; {run_minutes:.1f} min of run time; {timing}; "
+        f"machine: {describe_machine()}, {args.workers} runs at a time."
     )
     text, summary = summarize(results, args, header)
     print(text)

@@ -50,7 +50,7 @@ def test_the_default_configuration_and_the_quick_one(tmp_path):
 def test_runs_resume_refuse_other_settings_and_publish(tmp_path, capsys):
     driving = load_benchmark("driving")
     small = {"image_size": (40, 80), "eval_episodes": 2, "eval_envs": 2}
-    zero = driving.DrivingRunSpec("zero", 0, 0, str(tmp_path / "out" / "zero_seed0"), **small)
+    zero = driving.DrivingRunSpec("zero", 0, 0, str(tmp_path / "out" / "zero_seed0"), curve_episodes=0, **small)
     learner = driving.DrivingRunSpec(
         "dbcsac",
         0,
@@ -87,3 +87,11 @@ def test_runs_resume_refuse_other_settings_and_publish(tmp_path, capsys):
     text, summary = driving.summarize(results, args, "header")
     assert "success 100m %" in text and "zero action" in text and summary["methods"]["dbcsac"]["runs"] == 1
     assert driving.plot(results, args.methods, tmp_path / "curves.png").is_file()
+    # --summary-only trains nothing, so its header names no wall time of its own.
+    driving.main(
+        ["--summary-only", "--methods", "zero", "--seeds", "0", "--image-size", "40", "80", "--eval-episodes", "2"]
+        + ["--eval-envs", "2", "--output", str(tmp_path / "out")]
+    )
+    printed = capsys.readouterr().out
+    assert "1 of 1 runs stored" in printed and "summarised from the stored runs" in printed
+    assert "wall time" not in printed
