@@ -84,12 +84,12 @@ from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_alo
 from sb3_dbc.experiments.sweep import (
     CPU_MODEL_KWARGS,
     METHOD_LABELS,
-    describe_machine,
     limit_threads,
     load_result,
     merge_kwargs,
     restore_published,
     run_sweep,
+    sweep_header,
 )
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "driving"
@@ -595,14 +595,8 @@ def main(argv: list[str] | None = None) -> None:
     if not results:
         print("no stored runs to summarise")
         return
-    wall = (time.perf_counter() - start) / 60
-    run_minutes = sum(result["seconds"] for result in results) / 60
-    # a summary-only call trains nothing: its wall time says nothing about the sweep's
-    timing = "summarised from the stored runs" if args.summary_only else f"this call's wall time {wall:.1f} min"
-    header = (
-        f"{len(results)} of {len(specs)} runs stored; {run_minutes:.1f} min of run time; {timing}; "
-        f"machine: {describe_machine()}, {args.workers} runs at a time."
-    )
+    wall = None if args.summary_only else (time.perf_counter() - start) / 60
+    header = sweep_header(results, len(specs), args.workers, wall)
     text, summary = summarize(results, args, header)
     print(text)
     output = Path(args.output)

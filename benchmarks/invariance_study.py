@@ -52,11 +52,11 @@ from sb3_dbc.experiments.sweep import (
     METHOD_LABELS,
     METHODS,
     RunSpec,
-    describe_machine,
     limit_threads,
     load_result,
     restore_published,
     run_sweep,
+    sweep_header,
 )
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "invariance_study"
@@ -543,13 +543,9 @@ def main() -> None:
         results = [result for result in (load_result(spec) for spec in specs) if result is not None]
     else:
         results = run_sweep(specs, args.workers, report)
-    wall = (time.perf_counter() - start) / 60
+    wall = None if args.summary_only else (time.perf_counter() - start) / 60
     text, summary = summarize(results, probes, args)
-    run_minutes = sum(result["seconds"] for result in results) / 60
-    header = (
-        f"{len(results)} of {len(specs)} runs stored; {run_minutes:.1f} min of run time; this call's wall time {wall:.1f} "
-        f"min; machine: {describe_machine()}, {args.workers} runs at a time."
-    )
+    header = sweep_header(results, len(specs), args.workers, wall)
     text = f"{header}\n\n{text}"
     print(text)
     suffix = steps_suffix(args.steps)

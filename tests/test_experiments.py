@@ -162,3 +162,12 @@ def test_method_settings_merge_into_the_scaffold_key_by_key():
 def test_describe_machine_names_the_cpu_and_its_cores():
     text = sweep.describe_machine()
     assert f"{os.cpu_count()} cores" in text and text.split(",")[0].strip()
+
+
+def test_sweep_header_counts_runs_and_names_the_wall_time_only_when_it_trained():
+    results = [{"seconds": 90.0}, {"seconds": 30.0}]
+    trained = sweep.sweep_header(results, 5, workers=2, wall_minutes=1.25)
+    assert trained.startswith("2 of 5 runs stored; 2.0 min of run time; this call's wall time 1.2 min; machine: ")
+    assert trained.endswith(", 2 runs at a time.")
+    summarised = sweep.sweep_header(results, 5, workers=2, wall_minutes=None)
+    assert "summarised from the stored runs" in summarised and "wall time" not in summarised

@@ -374,6 +374,23 @@ def describe_machine() -> str:
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
+def sweep_header(results: Sequence[dict[str, Any]], n_specs: int, workers: int, wall_minutes: float | None) -> str:
+    """The first line of a sweep's summary: runs stored, their run time, this call's wall time and the machine.
+
+    :param results: the stored runs' results (each with its ``"seconds"``).
+    :param n_specs: how many runs the call asked for.
+    :param workers: runs trained at once.
+    :param wall_minutes: this call's wall time; ``None`` for a summary-only call, which trains nothing, so that a
+        republished summary does not claim the sweep took no time.
+    """
+    run_minutes = sum(result["seconds"] for result in results) / 60
+    timing = "summarised from the stored runs" if wall_minutes is None else f"this call's wall time {wall_minutes:.1f} min"
+    return (
+        f"{len(results)} of {n_specs} runs stored; {run_minutes:.1f} min of run time; {timing}; "
+        f"machine: {describe_machine()}, {workers} runs at a time."
+    )
+
+
 def add_common_arguments(parser: Any, steps: int, output: str | Path, methods: Sequence[str] = DEFAULT_METHODS) -> None:
     """Add the arguments every sweep script takes (seeds, methods, steps, image size, workers, output, ``--quick``).
 
