@@ -78,7 +78,7 @@ def test_shift_changes_what_the_encoder_sees_not_its_shape():
 
 def test_every_method_takes_the_augmentation():
     model = EncoderSAC("CnnPolicy", TinyImageEnv(size=24), **tiny_dbc_kwargs(augmentation="shift"))
-    assert model.augmentation == "shift" and model.augmentation_kwargs == {"pad": 4}
+    assert model.augmentation == "shift" and model.augmentation_kwargs == {"pad": 4, "target_copies": 1, "q_copies": 1}
     model.learn(34)
 
 

@@ -5,6 +5,11 @@
   pixels, replicating its border, and crop an ``H x W`` window back at a random integer offset, one offset per
   sample.
 
+DrQ also averages over several augmented copies of one batch: the TD target is the mean of the targets of
+``target_copies`` (K) independently shifted next observations, and the critic loss sums the losses of ``q_copies``
+(M) independently shifted observations against that one target. ``target_copies = q_copies = 1`` (the default) is
+one augmented copy of each, as in RAD; DrQ as published uses K = M = 2.
+
 Replicate padding followed by a crop at offset ``(dy, dx)`` in ``[0, 2 pad]`` reads source row
 ``clamp(i + dy - pad, 0, H - 1)`` and column ``clamp(j + dx - pad, 0, W - 1)``: :func:`random_shift` gathers those
 rows and columns directly, so no padded copy is built, every dtype works (uint8 included: integer shifts are exact)
@@ -20,7 +25,11 @@ import torch as th
 from sb3_dbc.common.checks import check_choice, check_int, check_keys
 
 #: Accepted values of ``augmentation`` (besides ``None``: off) and each one's options with their defaults.
-AUGMENTATIONS: Mapping[str, Mapping[str, Any]] = MappingProxyType({"shift": MappingProxyType({"pad": 4})})
+AUGMENTATIONS: Mapping[str, Mapping[str, Any]] = MappingProxyType(
+    {"shift": MappingProxyType({"pad": 4, "target_copies": 1, "q_copies": 1})}
+)
+#: The options of every augmentation that say how many augmented copies of a batch an update uses (DrQ's K and M).
+COPY_OPTIONS = ("target_copies", "q_copies")
 
 
 def shift_images(images: th.Tensor, shifts: th.Tensor, pad: int) -> th.Tensor:
@@ -63,7 +72,8 @@ def check_augmentation(augmentation: Any, augmentation_kwargs: Mapping[str, Any]
     """The options of ``augmentation`` (defaults filled in) after checking both arguments; ``{}`` for ``None``.
 
     :param augmentation: ``None`` (off) or a key of :data:`AUGMENTATIONS`
-    :param augmentation_kwargs: its options (``"shift"``: ``pad``, an integer >= 0)
+    :param augmentation_kwargs: its options (``"shift"``: ``pad``, an integer >= 0; ``target_copies`` and
+        ``q_copies``, integers >= 1: DrQ's K and M)
     :raises ValueError: an unknown augmentation or option, a bad value, or options without an augmentation
     """
     if augmentation is None:
@@ -75,6 +85,8 @@ def check_augmentation(augmentation: Any, augmentation_kwargs: Mapping[str, Any]
     check_keys(f"augmentation_kwargs for augmentation={augmentation!r}", options, AUGMENTATIONS[augmentation])
     options = {**AUGMENTATIONS[augmentation], **options}
     options["pad"] = check_int("augmentation_kwargs['pad']", options["pad"], 0)
+    for name in COPY_OPTIONS:
+        options[name] = check_int(f"augmentation_kwargs[{name!r}]", options[name], 1)
     return options
 
 

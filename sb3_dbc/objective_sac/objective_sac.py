@@ -137,7 +137,11 @@ class ObjectiveSAC(SAC):
         tensors, before the encoder sees them; the same augmented batch feeds the critic, the objective and the
         actor. Image observations, or the image keys of a Dict (each key its own shifts; vector keys never); torch's
         RNG, so ``seed`` reproduces it
-    :param augmentation_kwargs: its options (``"shift"``: ``{"pad": 4}``)
+    :param augmentation_kwargs: its options (``"shift"``: ``{"pad": 4, "target_copies": 1, "q_copies": 1}``).
+        ``target_copies`` (DrQ's K) and ``q_copies`` (M) average over several augmented copies as DrQ does: the TD
+        target is the mean of the targets of K shifted copies of the next observations, the critic loss the sum of
+        the losses of M shifted copies of the observations; the objective and the actor read the first copy.
+        DrQ as published: K = M = 2 (``zoo_configs/drq.yml``); 1 and 1 (the default) is one augmented copy (RAD)
     :param initial_update_burst: extra gradient steps done once, in the first ``train()`` call (the first learning
         step, after ``learning_starts`` random steps), on top of its ``gradient_steps``; the model remembers that it
         has burst, across ``learn`` calls and save/load. The DBC authors' train.py does ``init_steps`` (1000) updates
@@ -459,24 +463,37 @@ class ObjectiveSAC(SAC):
             self.actor.reset_noise()
         ent_coef = th.exp(self.log_ent_coef.detach()) if self.ent_coef_optimizer is not None else self.ent_coef_tensor
         encoder = self.policy.encoder
+        q_copies, target_copies = self._augmented_copies()
         observations, next_observations = data.observations, data.next_observations
         if self.augmentation is not None:
             # On the raw (uint8) images: integer shifts are exact there, and a quarter of float32's memory traffic.
-            observations = self._augment(observations)
-            next_observations = self._augment(next_observations)
-        obs = self.policy.preprocess(observations, self._input_dtype)
-        next_obs = self.policy.preprocess(next_observations, self._input_dtype)
+            # The first copy of each is drawn first, so one copy of each draws the random shifts it always did.
+            obs_copies = [self._augment(observations)]
+            next_copies = [self._augment(next_observations)]
+            obs_copies += [self._augment(observations) for _ in range(q_copies - 1)]
+            next_copies += [self._augment(next_observations) for _ in range(target_copies - 1)]
+            observations, next_observations = _concat(obs_copies), _concat(next_copies)
+        batch_size = data.actions.shape[0]
+        # All copies go through each conv pass together (one batch of M * B, one of K * B).
+        all_obs = self.policy.preprocess(observations, self._input_dtype)
+        all_next_obs = self.policy.preprocess(next_observations, self._input_dtype)
+        # The objective and the actor read the first copy (DrQ's actor reads its first augmented observation).
+        obs, next_obs = _first(all_obs, batch_size, q_copies), _first(all_next_obs, batch_size, target_copies)
 
         # Encode next observations without gradient: the online trunk (the actor's next action, the transition
         # target) and the target encoder (the target Q heads).
         with th.no_grad():
-            next_h = self._trunk(encoder, next_obs)
+            all_next_h = self._trunk(encoder, all_next_obs)
             target = self.policy.target_encoder
-            target_next_z = target.head(self._trunk(target, next_obs))
-            target_q = self._soft_td_target(data, next_h, target_next_z, ent_coef, discounts)
-        h = self._trunk(encoder, obs)  # (B, trunk_dim), with gradient: the only conv pass over obs in "fused" order
-        z = encoder.head(h)
-        critic_loss = self._critic_loss(z, data.actions, target_q)
+            all_target_next_z = target.head(self._trunk(target, all_next_obs))
+            target_q = self._soft_td_target(data, all_next_h, all_target_next_z, ent_coef, discounts, target_copies)
+        # With gradient: the only conv pass over the observations in "fused" order.
+        all_h = self._trunk(encoder, all_obs)  # (M * B, trunk_dim)
+        all_z = encoder.head(all_h)
+        critic_loss = self._critic_loss(all_z, data.actions, target_q, q_copies)
+        h, z = _first(all_h, batch_size, q_copies), _first(all_z, batch_size, q_copies)
+        next_h = _first(all_next_h, batch_size, target_copies)
+        target_next_z = _first(all_target_next_z, batch_size, target_copies)
 
         if self.update_order == "fused":
             with th.no_grad():
@@ -506,21 +523,45 @@ class ObjectiveSAC(SAC):
             self._update_targets()
         return metrics
 
+    def _augmented_copies(self) -> tuple[int, int]:
+        """DrQ's M and K: augmented copies of the observations (critic loss) and next observations (TD target)."""
+        if self.augmentation is None:
+            return 1, 1
+        # .get: a model saved before these options existed used one copy of each.
+        return self.augmentation_kwargs.get("q_copies", 1), self.augmentation_kwargs.get("target_copies", 1)
+
     # --- Critic ---
 
     def _soft_td_target(
-        self, data: ReplayBufferSamples, next_h: th.Tensor, target_next_z: th.Tensor, ent_coef: th.Tensor, discounts
+        self,
+        data: ReplayBufferSamples,
+        next_h: th.Tensor,
+        target_next_z: th.Tensor,
+        ent_coef: th.Tensor,
+        discounts,
+        copies: int = 1,
     ) -> th.Tensor:
-        """``r + (1 - done) * gamma * (min_k Qbar_k(zbar', a') - alpha * log pi(a' | s'))``, ``a' ~ pi(s')``."""
+        """``r + (1 - done) * gamma * (min_k Qbar_k(zbar', a') - alpha * log pi(a' | s'))``, ``a' ~ pi(s')``; with
+        ``copies`` (K) augmented copies of the next observations stacked in ``next_h``, the mean of their K targets
+        (DrQ's target averaging)."""
         next_actions, next_log_prob = self.actor.action_log_prob_from_trunk(next_h)
         next_q = self.policy.q_values(self.critic_target, target_next_z, next_actions).min(dim=1, keepdim=True).values
         next_q = next_q - ent_coef * next_log_prob.reshape(-1, 1)
+        if copies > 1:
+            # The mean of the K targets r + (1 - done) gamma V_k is r + (1 - done) gamma mean_k V_k.
+            next_q = next_q.reshape(copies, -1, 1).mean(dim=0)
         return data.rewards + (1 - data.dones) * discounts * next_q
 
-    def _critic_loss(self, z: th.Tensor, actions: th.Tensor, target_q: th.Tensor) -> th.Tensor:
-        # SB3's 0.5 * sum of MSEs (the authors sum without 0.5: a constant factor that Adam removes).
-        current_q = self.policy.q_values(self.critic, z, actions)  # (B, n_critics)
-        return 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))  # type: ignore[return-value]
+    def _critic_loss(self, z: th.Tensor, actions: th.Tensor, target_q: th.Tensor, copies: int = 1) -> th.Tensor:
+        """SB3's 0.5 * sum of the Q heads' MSEs (the authors sum without 0.5: a constant factor that Adam removes);
+        with ``copies`` (M) augmented copies of the observations stacked in ``z``, the sum of their M losses against
+        the one target (DrQ's critic loss)."""
+        if copies > 1:
+            actions, target_q = actions.repeat(copies, 1), target_q.repeat(copies, 1)
+        current_q = self.policy.q_values(self.critic, z, actions)  # (M * B, n_critics)
+        loss = 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))
+        # The MSE over M * B rows is the mean of the M copies' MSEs: M times it is their sum.
+        return loss * copies if copies > 1 else loss  # type: ignore[return-value]
 
     def _trunk(self, encoder: Any, observations: th.Tensor) -> th.Tensor:
         """The conv trunk's features. With ``precision="bf16"`` the convolutions (most of an update's arithmetic) run
@@ -724,3 +765,21 @@ class ObjectiveSAC(SAC):
             # save(include_optimizers=False), or loading a zip written so: the networks and variables only.
             state_dicts = [name for name in state_dicts if not isinstance(recursive_getattr(self, name), th.optim.Optimizer)]
         return state_dicts, torch_variables
+
+
+def _concat(copies: list[PyTorchObs]) -> PyTorchObs:
+    """Augmented copies of one batch stacked along the batch axis (each key of a Dict batch on its own)."""
+    if len(copies) == 1:
+        return copies[0]
+    if isinstance(copies[0], dict):
+        return {key: th.cat([copy[key] for copy in copies]) for key in copies[0]}  # type: ignore[index]
+    return th.cat(copies)  # type: ignore[arg-type]
+
+
+def _first(stacked: Any, batch_size: int, copies: int) -> Any:
+    """The first copy of a batch of ``copies`` stacked copies (a tensor or a Dict of them); itself for one copy."""
+    if copies == 1:
+        return stacked
+    if isinstance(stacked, dict):
+        return {key: value[:batch_size] for key, value in stacked.items()}
+    return stacked[:batch_size]
