@@ -327,6 +327,33 @@ def test_published_robust_dbc_config_sets_the_three_remedies():
     assert entry["env_kwargs"]["action_repeat"] == 4
 
 
+def test_drq_config_has_drqs_settings_and_the_planet_budget():
+    config = load_config("drq.yml")
+    tasks = {"cartpole-swingup": 8, "ball_in_cup-catch": 4, "reacher-easy": 4, "cheetah-run": 4, "walker-walk": 2}
+    tasks["finger-spin"] = 2
+    assert set(config) == {f"sb3_dbc/{task}{setting}-v0" for task in tasks for setting in ("", "-ideal_gas", "-video")}
+    for env_id, entry in config.items():
+        repeat = tasks[env_id.removeprefix("sb3_dbc/").rsplit("-", 2 if "ideal_gas" in env_id or "video" in env_id else 1)[0]]
+        assert entry["env_kwargs"] == {"image_size": 84, "frame_stack": 3, "action_repeat": repeat}, env_id
+        assert entry["n_timesteps"] * repeat == 100_000, env_id  # the benchmark's 100k environment steps
+    entry = config["sb3_dbc/cartpole-swingup-v0"]
+    expected = {
+        "learning_rate": 1e-3,
+        "ent_coef_lr": 1e-3,
+        "ent_coef_betas": [0.9, 0.999],
+        "ent_coef": "auto_0.1",
+        "batch_size": 128,
+        "tau": 0.01,
+        "encoder_tau": 0.01,
+        "learning_starts": 1000,
+        "buffer_size": 100_000,
+        "augmentation": "shift",
+        "augmentation_kwargs": {"pad": 4, "target_copies": 2, "q_copies": 2},
+    }
+    assert {key: entry[key] for key in expected} == expected
+    assert "use_tanh=True" in entry["policy_kwargs"] and "net_arch=[1024, 1024]" in entry["policy_kwargs"]
+
+
 def _distinct_entries():
     seen, cases = set(), []
     for name, algo in (
@@ -338,6 +365,7 @@ def _distinct_entries():
         ("demo.yml", "dbcsac"),
         *((name, "dbcsac") for name in VARIANT_CONFIGS),
         ("dbcsac_robust_published.yml", "dbcsac"),
+        ("drq.yml", "encodersac"),
     ):
         for env_id, entry in load_config(name).items():
             key = (name, yaml.safe_dump(entry, sort_keys=True))
