@@ -37,6 +37,16 @@ from typing import Any
 
 from sb3_dbc.common.checks import check_choice, check_int
 
+#: DrQ's settings (Kostrikov, Yarats & Fergus 2020) over the scaffold's defaults: the values of zoo_configs/drq.yml.
+DRQ_KWARGS: dict[str, Any] = {
+    "augmentation": "shift",
+    "augmentation_kwargs": {"pad": 4, "target_copies": 2, "q_copies": 2},
+    "encoder_tau": 0.01,
+    "ent_coef_lr": 1e-3,
+    "ent_coef_betas": (0.9, 0.999),
+    "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}},
+}
+
 #: Each method: (class name in :mod:`sb3_dbc`, label, constructor arguments beyond the class's defaults). The
 #: ``dbcsac_*`` variants beyond the robust guards and bf16 are the ablations of ``benchmarks/invariance_study.py``.
 METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
@@ -61,6 +71,9 @@ METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
         "DBCSAC, bisim discount 0.5 + random shift",
         {"bisim_discount": 0.5, "augmentation": "shift"},
     ),
+    # DrQ as published (zoo_configs/drq.yml): K = M = 2 augmented copies, the encoder in the critic's soft update,
+    # a tanh latent, temperature lr 1e-3 with Adam's default betas.
+    "drq": ("EncoderSAC", "DrQ (K = M = 2)", DRQ_KWARGS),
     # Robust DBC as published (zoo_configs/dbcsac_robust_published.yml), its method-defining settings only: the
     # scaffold's batch, widths and rates stay those of every other method.
     "dbcsac_robust_published": (
@@ -116,6 +129,11 @@ class RunSpec:
     :param zero_shot: ``{name: env kwargs merged over env_kwargs}``: after training, the trained model is also
         evaluated unchanged on each of these envs (``final_episodes`` episodes, seed ``seed + 4000``), stored under
         ``"zero_shot"``, e.g. a model trained with ideal gas evaluated with natural video.
+    :param checkpoint_freq: agent steps between resumable checkpoints (:mod:`sb3_dbc.checkpoints`, in
+        ``<folder>/checkpoints``); 0: none. With checkpoints a killed run continues from its newest one when the
+        sweep is run again, and the learning curve comes from :class:`CurveEvaluation` (a fresh env per evaluation,
+        seeded ``seed + 1000 + k`` for the k-th, ``eval_episodes`` episodes; the final evaluation is its last point),
+        so that it survives the kill too; without, from SB3's ``EvalCallback`` (one env seeded ``seed + 1000``).
     """
 
     method: str
@@ -135,25 +153,36 @@ class RunSpec:
     probes: dict[str, str] = field(default_factory=dict)
     probe_freq: int = 0
     zero_shot: dict[str, dict[str, Any]] = field(default_factory=dict)
+    checkpoint_freq: int = 0
 
     def __post_init__(self) -> None:
         check_choice("method", self.method, METHOD_CLASSES)
         check_int("steps", self.steps, minimum=1)
         check_int("probe_freq", self.probe_freq, minimum=0)
+        check_int("checkpoint_freq", self.checkpoint_freq, minimum=0)
+        if self.checkpoint_freq and self.probes:
+            raise ValueError("checkpoint_freq and probes cannot be combined: the invariance curve is not resumable")
 
     @property
     def name(self) -> str:
         return Path(self.folder).name
 
 
+#: The environment variable through which :func:`run_sweep` gives its workers their torch thread count.
+THREADS_VARIABLE = "SB3_DBC_SWEEP_THREADS"
+
+
 def limit_threads() -> None:
-    # One thread per worker: two workers on two cores beat two workers fighting over four threads.
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    # One thread per worker by default: two workers on two cores beat two workers fighting over four threads.
+    threads = int(os.environ.get(THREADS_VARIABLE, "1"))
+    if THREADS_VARIABLE in os.environ:
+        os.environ["OMP_NUM_THREADS"] = str(threads)
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
     os.environ.setdefault("MUJOCO_GL", "egl")
     import cv2
     import torch as th
 
-    th.set_num_threads(1)
+    th.set_num_threads(threads)
     cv2.setNumThreads(1)
 
 
@@ -186,49 +215,189 @@ def make_model(spec: Any, env: Any) -> Any:
     return algo_class("CnnPolicy", env, seed=spec.seed, verbose=0, **kwargs)
 
 
+def _evaluate(model: Any, env: Any, episodes: int) -> list[float]:
+    from stable_baselines3.common.evaluation import evaluate_policy
+
+    returns, _ = evaluate_policy(model, env, n_eval_episodes=episodes, deterministic=True, return_episode_rewards=True)
+    return [float(value) for value in returns]
+
+
+class CurveEvaluation:
+    """A resumable learning curve: every ``eval_freq`` agent steps (before ``steps``), ``episodes`` deterministic
+    episodes on a fresh env seeded ``seed + 1000 + k`` for the k-th evaluation, each point appended to
+    ``<folder>/curve.json`` at once. A resumed run keeps the stored points up to its checkpoint's step and goes on.
+
+    Built by :func:`train_run` for specs with ``checkpoint_freq``; :meth:`callback` gives the SB3 callback.
+
+    :param spec: the run (``eval_freq``, ``eval_episodes``, ``seed``, ``steps``, the env settings, ``folder``).
+    :param make_env: ``make_env(seed)``: a Monitor-wrapped evaluation env.
+    """
+
+    def __init__(self, spec: RunSpec, make_env: Callable[[int], Any]) -> None:
+        self.spec, self.make_env = spec, make_env
+        self.path = Path(spec.folder) / "curve.json"
+        self.points: list[dict[str, Any]] = []
+        self.seconds_before = 0.0  # run time of the work a resumed run keeps (its earlier segments)
+        self.evaluation_seconds = 0.0  # this segment's time in evaluations
+        self._clock = time.perf_counter()
+
+    def resume_at(self, step: int) -> None:
+        """Keep the stored points up to ``step`` (the checkpoint a run resumes from) and their run time."""
+        stored = json.loads(self.path.read_text()) if self.path.is_file() else []
+        self.points = [point for point in stored if point["timesteps"] <= step]
+        self.seconds_before = self.points[-1]["seconds"] if self.points else 0.0
+        self._clock = time.perf_counter()
+        self._write()
+
+    def seconds(self) -> float:
+        """Run time so far: the kept earlier segments and this one."""
+        return self.seconds_before + time.perf_counter() - self._clock
+
+    def add(self, timesteps: int, returns: list[float]) -> None:
+        repeat = int(self.spec.env_kwargs.get("action_repeat", 2))
+        point = {
+            "timesteps": timesteps,
+            "env_steps": timesteps * repeat,
+            "mean_return": float(statistics.mean(returns)),
+            "returns": returns,
+            "seconds": self.seconds(),
+        }
+        self.points.append(point)
+        self._write()
+
+    def evaluate(self, model: Any, timesteps: int, episodes: int | None = None) -> list[float]:
+        index = len([point for point in self.points if point["timesteps"] < timesteps])
+        start = time.perf_counter()
+        env = self.make_env(self.spec.seed + 1000 + index)
+        try:
+            returns = _evaluate(model, env, self.spec.eval_episodes if episodes is None else episodes)
+        finally:
+            env.close()
+        self.evaluation_seconds += time.perf_counter() - start
+        self.add(timesteps, returns)
+        return returns
+
+    def _write(self) -> None:
+        temporary = self.path.with_suffix(".json.tmp")
+        temporary.write_text(json.dumps(self.points, indent=1))
+        temporary.replace(self.path)  # atomic: a kill never leaves half a curve
+
+    def callback(self) -> Any:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        curve = self
+
+        class _Evaluate(BaseCallback):
+            def _on_step(self) -> bool:
+                step = int(self.model.num_timesteps)
+                freq = curve.spec.eval_freq
+                done = {point["timesteps"] for point in curve.points}
+                if freq > 0 and step % freq == 0 and step < curve.spec.steps and step not in done:
+                    curve.evaluate(self.model, step)
+                return True
+
+        return _Evaluate()
+
+
+class LoopProfile:
+    """Where a run's time goes, in seconds: collecting (env steps with rendering, the policy's action, the replay
+    buffer; the learning-curve evaluations happen inside it) and the gradient steps (``train()`` calls, with the
+    checkpoint writes between rollouts)."""
+
+    def __init__(self) -> None:
+        self.seconds = {"collecting": 0.0, "updates_and_checkpoints": 0.0}
+        self._mark = time.perf_counter()
+        self._evaluating = 0.0
+
+    def callback(self, curve: CurveEvaluation | None) -> Any:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        profile = self
+
+        class _Profile(BaseCallback):
+            def _on_training_start(self) -> None:
+                profile._mark = time.perf_counter()
+
+            def _on_rollout_start(self) -> None:
+                now = time.perf_counter()
+                profile.seconds["updates_and_checkpoints"] += now - profile._mark
+                profile._mark = now
+
+            def _on_rollout_end(self) -> None:
+                now = time.perf_counter()
+                profile.seconds["collecting"] += now - profile._mark
+                profile._mark = now
+
+            def _on_step(self) -> bool:
+                return True
+
+        return _Profile()
+
+
 def train_run(spec: RunSpec) -> dict[str, Any]:
-    """Train one run, evaluate it and write ``<folder>/result.json``; return the result."""
+    """Train one run, evaluate it and write ``<folder>/result.json``; return the result. A spec with
+    ``checkpoint_freq`` continues from its newest checkpoint if an earlier call was killed."""
     limit_threads()
     import importlib
 
     import numpy as np
     from stable_baselines3.common.callbacks import CallbackList, EvalCallback
-    from stable_baselines3.common.evaluation import evaluate_policy
     from stable_baselines3.common.monitor import Monitor
 
     from sb3_dbc import make_dmc_env
     from sb3_dbc.analysis import InvarianceCallback
+    from sb3_dbc.checkpoints import ResumableCheckpoint, complete_checkpoints, load_checkpoint
 
     folder = Path(spec.folder)
     folder.mkdir(parents=True, exist_ok=True)
     eval_kwargs = {**spec.env_kwargs, **spec.eval_env_kwargs}
     env = make_dmc_env(spec.domain, spec.task, seed=spec.seed, **spec.env_kwargs)
-    model = make_model(spec, env)
     callbacks: list[Any] = []
-    if spec.eval_freq > 0:
-        eval_env = Monitor(make_dmc_env(spec.domain, spec.task, seed=spec.seed + 1000, **eval_kwargs))
-        callbacks.append(
-            EvalCallback(
-                eval_env,
-                eval_freq=spec.eval_freq,
-                n_eval_episodes=spec.eval_episodes,
-                log_path=str(folder),
-                deterministic=True,
-                verbose=0,
+    curve: CurveEvaluation | None = None
+    profile = LoopProfile()
+    resumed_from = None
+    if spec.checkpoint_freq > 0:
+        curve = CurveEvaluation(spec, lambda seed: Monitor(make_dmc_env(spec.domain, spec.task, seed=seed, **eval_kwargs)))
+        checkpoints = folder / "checkpoints"
+        if complete_checkpoints(checkpoints):
+            model, _ = load_checkpoint(checkpoints, env, device="cpu")
+            resumed_from = int(model.num_timesteps)
+            curve.resume_at(resumed_from)
+        else:
+            model = make_model(spec, env)
+            curve.resume_at(0)
+        callbacks += [curve.callback(), ResumableCheckpoint(checkpoints, spec.checkpoint_freq, keep_last=1, verbose=0)]
+    else:
+        model = make_model(spec, env)
+        if spec.eval_freq > 0:
+            eval_env = Monitor(make_dmc_env(spec.domain, spec.task, seed=spec.seed + 1000, **eval_kwargs))
+            callbacks.append(
+                EvalCallback(
+                    eval_env,
+                    eval_freq=spec.eval_freq,
+                    n_eval_episodes=spec.eval_episodes,
+                    log_path=str(folder),
+                    deterministic=True,
+                    verbose=0,
+                )
             )
-        )
+    callbacks.append(profile.callback(curve))
     invariance = None
     if spec.probes:
         probes = {name: np.load(path) for name, path in spec.probes.items()}
         invariance = InvarianceCallback(probes, eval_freq=spec.probe_freq or spec.steps)
         callbacks.append(invariance)
     start = time.perf_counter()
-    model.learn(total_timesteps=spec.steps, callback=CallbackList(callbacks))
+    remaining = spec.steps - int(model.num_timesteps)
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), reset_num_timesteps=resumed_from is None)
     train_seconds = time.perf_counter() - start
-    final_env = Monitor(make_dmc_env(spec.domain, spec.task, seed=spec.seed + 2000, **eval_kwargs))
-    returns, _ = evaluate_policy(
-        model, final_env, n_eval_episodes=spec.final_episodes, deterministic=True, return_episode_rewards=True
-    )
+    evaluation_start = time.perf_counter()
+    if curve is not None:
+        returns = curve.evaluate(model, spec.steps, spec.final_episodes)  # the curve's last point
+    else:
+        final_env = Monitor(make_dmc_env(spec.domain, spec.task, seed=spec.seed + 2000, **eval_kwargs))
+        returns = _evaluate(model, final_env, spec.final_episodes)
     result: dict[str, Any] = {
         "spec": asdict(spec),
         "final_return": float(statistics.mean(returns)),
@@ -236,19 +405,23 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
         "train_seconds": train_seconds,
         "env_steps": spec.steps * int(spec.env_kwargs.get("action_repeat", 2)),
     }
+    if curve is not None:
+        evaluation_seconds = time.perf_counter() - evaluation_start
+        result["curve"] = curve.points
+        result["resumed_from"] = resumed_from
+        # This segment's (since the last resume): acting = collecting without the curve's evaluations.
+        seconds = dict(profile.seconds)
+        seconds["evaluations"] = max(0.0, curve.evaluation_seconds - evaluation_seconds)  # before the final one
+        seconds["acting"] = seconds.pop("collecting") - seconds["evaluations"]
+        result["loop_seconds"] = {**seconds, "final_evaluation": evaluation_seconds}
     if spec.zero_shot:
         result["zero_shot"] = {}
         for name, overrides in spec.zero_shot.items():
             zero_shot_env = Monitor(
                 make_dmc_env(spec.domain, spec.task, seed=spec.seed + 4000, **{**spec.env_kwargs, **overrides})
             )
-            returns, _ = evaluate_policy(
-                model, zero_shot_env, n_eval_episodes=spec.final_episodes, deterministic=True, return_episode_rewards=True
-            )
-            result["zero_shot"][name] = {
-                "final_return": float(statistics.mean(returns)),
-                "final_returns": [float(r) for r in returns],
-            }
+            returns = _evaluate(model, zero_shot_env, spec.final_episodes)
+            result["zero_shot"][name] = {"final_return": float(statistics.mean(returns)), "final_returns": returns}
     if invariance is not None:
         result["invariance_curve"] = invariance.curve
     if spec.analysis:
@@ -256,9 +429,12 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
             importlib.import_module(spec.analysis_module), spec.analysis
         )
         result["analysis"] = analyse(model, spec)
-    result["seconds"] = time.perf_counter() - start
+    # With checkpoints: the run time of every segment that counted (the work redone after a kill counts once).
+    result["seconds"] = curve.seconds() if curve is not None else time.perf_counter() - start
     model.save(folder / "model.zip")
     (folder / "result.json").write_text(json.dumps(result, indent=2))
+    if spec.checkpoint_freq > 0:
+        shutil.rmtree(folder / "checkpoints", ignore_errors=True)  # hundreds of MB each; the run is complete
     return result
 
 
@@ -322,6 +498,7 @@ def run_sweep(
     workers: int,
     report: Callable[[dict[str, Any]], str],
     run: Callable[[Any], dict[str, Any]] = train_run,
+    threads: int = 1,
 ) -> list[dict[str, Any]]:
     """
     Train every spec that has no result yet, ``workers`` at a time, printing ``report(result)`` as runs finish.
@@ -332,9 +509,11 @@ def run_sweep(
     :param report: one line about a result, printed for stored and new results.
     :param run: what trains one spec in a worker and writes its ``result.json`` (a picklable, module-level
         function): :func:`train_run`.
+    :param threads: torch threads in each worker (1: two workers fill a 2-core machine).
     :return: the results in the order of ``specs``.
     """
     workers = check_int("workers", workers, minimum=1)
+    os.environ[THREADS_VARIABLE] = str(check_int("threads", threads, minimum=1))  # the spawned workers inherit it
     results: dict[str, dict[str, Any]] = {}
     todo = []
     for spec in specs:

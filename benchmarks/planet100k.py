@@ -1,0 +1,398 @@
+"""The PlaNet benchmark at 100k environment steps: our agents next to the published pixel agents, then DBC's claim.
+
+The field's common yardstick (PlaNet's tasks and action repeats, as in SAC-AE, CURL and DrQ): 84x84 RGB, 3 stacked
+frames, 100k environment steps, evaluation of 10 episodes with the deterministic policy every 10k environment steps
+and at the end, each evaluation on a fresh env with its own seed. Methods (:data:`sb3_dbc.experiments.sweep.METHODS`),
+at full scale (batch 128, hidden 1024 x 2, latent 50, 1000 seed steps, replay 100k, ``precision="bf16"``, whose
+parity with float32 ``docs/precision.md`` shows):
+
+- ``drq``: DrQ as published (``zoo_configs/drq.yml``: random shift, K = M = 2 augmented copies, tanh latent, the
+  encoder in the critic's soft update 0.01, temperature lr 1e-3);
+- ``dbcsac``: DBCSAC as the authors ran it (``zoo_configs/dbcsac.yml``'s values, DBCSAC's defaults);
+- ``sac``: EncoderSAC without augmentation (the DBC paper's "SAC");
+- ``dbcsac_c05_shift``: DBCSAC with ``bisim_discount=0.5`` and random shift (the invariance study's best).
+
+Settings: ``none`` (the stock scene) or ``video`` (natural video in place of the sky: pans over the first half of
+the photographs bundled with scikit-image, the invariance study's training set; the Distracting Control Suite's
+DAVIS videos and the paper's Kinetics clips are not on our offline machines). Runs of ``none`` are also evaluated
+zero-shot, unchanged, under natural video (the held-out half of the photographs) and under ideal gas (DMC-GB's
+``video_easy`` question).
+
+Each run checkpoints itself every 10k environment steps (:mod:`sb3_dbc.checkpoints`), so a killed sweep continues
+each unfinished run from its newest checkpoint when rerun; a finished run writes ``result.json`` (the learning curve,
+the loop's time by phase, the zero-shot returns) and is never rerun. ``--publish`` copies the per-run JSON to
+``docs/results/planet100k/runs/`` (a fresh clone resumes the grid from them) with ``summary.json``, ``summary.md``
+(per task: our mean ± SE next to the published rows, minutes per run, agent steps per second, the machine) and the
+learning curves.
+
+Run: ``python benchmarks/planet100k.py`` (cartpole-swingup, no distractor, DrQ and DBCSAC, 3 seeds, 2 runs at a time
+with one torch thread each); ``--settings video --methods drq sac dbcsac dbcsac_c05_shift`` for the natural-video
+step; ``--summary-only`` to rebuild the summary; ``--quick`` for a smoke run (32 px, a few hundred steps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
+from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
+from sb3_dbc.experiments.sweep import (
+    METHOD_LABELS,
+    RunSpec,
+    describe_machine,
+    limit_threads,
+    load_result,
+    restore_published,
+    run_sweep,
+    sweep_header,
+)
+
+OUTPUT = Path(__file__).resolve().parent / "output" / "planet100k"
+PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "planet100k"
+
+#: task -> (domain, task, the benchmark's action repeat).
+TASKS = {
+    "cartpole-swingup": ("cartpole", "swingup", 8),
+    "ball_in_cup-catch": ("ball_in_cup", "catch", 4),
+    "reacher-easy": ("reacher", "easy", 4),
+    "cheetah-run": ("cheetah", "run", 4),
+}
+ENV_STEPS, EVAL_EVERY_ENV_STEPS, EVAL_EPISODES = 100_000, 10_000, 10
+#: Published returns at 100k environment steps, mean and std over 10 seeds: DrQ (Kostrikov, Yarats & Fergus 2020,
+#: arXiv 2004.13649, Table 1) and the baselines as in CURL's Table 1 (arXiv 2004.04136).
+PUBLISHED_ROWS: dict[str, dict[str, tuple[float, float]]] = {
+    "cartpole-swingup": {
+        "DrQ": (759, 92),
+        "CURL": (582, 146),
+        "SAC-AE": (311, 11),
+        "PlaNet": (297, 39),
+        "SAC from states": (835, 22),
+    },
+    "ball_in_cup-catch": {
+        "DrQ": (913, 53),
+        "CURL": (769, 43),
+        "SAC-AE": (391, 82),
+        "PlaNet": (0, 0),
+        "SAC from states": (746, 91),
+    },
+    "reacher-easy": {
+        "DrQ": (601, 213),
+        "CURL": (538, 233),
+        "SAC-AE": (274, 14),
+        "PlaNet": (20, 50),
+        "SAC from states": (746, 25),
+    },
+    "cheetah-run": {
+        "DrQ": (344, 67),
+        "CURL": (299, 48),
+        "SAC-AE": (267, 24),
+        "PlaNet": (138, 88),
+        "SAC from states": (616, 18),
+    },
+}
+PUBLISHED_SOURCE = "DrQ (arXiv 2004.13649) Table 1, baselines as in CURL (arXiv 2004.04136) Table 1; mean ± std, 10 seeds"
+#: DrQ's cartpole-swingup curve: the mean of the 10 seeds its repository ships (environment steps -> return).
+DRQ_PUBLISHED_CURVE = {"cartpole-swingup": {16_000: 182, 32_000: 274, 48_000: 360, 64_000: 450, 80_000: 661, 96_000: 759}}
+#: The aim for our DrQ: the published mean minus one published standard deviation.
+DRQ_AIM = {task: rows["DrQ"][0] - rows["DrQ"][1] for task, rows in PUBLISHED_ROWS.items()}
+
+TRAIN_PHOTOS = list(DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2])
+HELD_OUT_PHOTOS = list(DEFAULT_PHOTOS[len(DEFAULT_PHOTOS) // 2 :])
+SETTINGS: dict[str, dict[str, Any]] = {
+    "none": {"distractor": "none"},
+    "video": {"distractor": "video", "distractor_kwargs": {"photos": TRAIN_PHOTOS}},
+}
+SETTING_LABELS = {"none": "no distractor", "video": "natural video (photo pans, training half)"}
+#: Models trained without distractors, evaluated unchanged under these (zero-shot).
+ZERO_SHOT = {
+    "natural video": {"distractor": "video", "distractor_kwargs": {"photos": HELD_OUT_PHOTOS}},
+    "ideal gas": {"distractor": "ideal_gas"},
+}
+METHOD_CHOICES = ("drq", "dbcsac", "sac", "dbcsac_c05_shift")
+#: The scale of the published agents (over the sweep module's CPU-scale defaults).
+PLANET_MODEL_KWARGS: dict[str, Any] = {
+    "batch_size": 128,
+    "learning_starts": 1000,
+    "buffer_size": 100_000,
+    "policy_kwargs": {"net_arch": [1024, 1024], "features_extractor_kwargs": {"features_dim": 50}},
+}
+
+
+def run_name(spec: dict[str, Any]) -> str:
+    task = f"{spec['domain']}-{spec['task']}"
+    setting = "video" if spec["env_kwargs"].get("distractor") == "video" else "none"
+    size = spec["env_kwargs"]["image_size"]
+    return f"{task}_{setting}_{spec['method']}_s{spec['seed']}_{size}px_{spec['env_kwargs']['action_repeat'] * spec['steps']}"
+
+
+def make_specs(args: argparse.Namespace) -> list[RunSpec]:
+    specs = []
+    for task in args.tasks:
+        domain, name, repeat = TASKS[task]
+        steps = args.env_steps // repeat
+        eval_freq = max(1, args.eval_every // repeat)
+        for setting in args.settings:
+            env_kwargs = {"image_size": args.image_size, "action_repeat": repeat, "frame_stack": 3, **SETTINGS[setting]}
+            if args.quick:
+                env_kwargs["render_quality"] = "fast"
+            for method in args.methods:
+                for seed in args.seeds:
+                    model_kwargs: dict[str, Any] = {**PLANET_MODEL_KWARGS, "precision": args.precision}
+                    if args.quick:
+                        model_kwargs.update(batch_size=16, learning_starts=50, policy_kwargs={"net_arch": [32, 32]})
+                    spec = RunSpec(
+                        method=method,
+                        domain=domain,
+                        task=name,
+                        seed=seed,
+                        steps=steps,
+                        folder="",
+                        env_kwargs=env_kwargs,
+                        model_kwargs=model_kwargs,
+                        eval_freq=eval_freq,
+                        eval_episodes=args.eval_episodes,
+                        final_episodes=args.eval_episodes,
+                        zero_shot=ZERO_SHOT if setting == "none" else {},
+                        checkpoint_freq=eval_freq,
+                    )
+                    folder = Path(args.output) / run_name(asdict(spec))
+                    specs.append(RunSpec(**{**asdict(spec), "folder": str(folder)}))
+    return specs
+
+
+def task_of(result: dict[str, Any]) -> str:
+    return f"{result['spec']['domain']}-{result['spec']['task']}"
+
+
+def setting_of(result: dict[str, Any]) -> str:
+    return "video" if result["spec"]["env_kwargs"].get("distractor") == "video" else "none"
+
+
+def report(result: dict[str, Any]) -> str:
+    spec = result["spec"]
+    curve = " ".join(f"{point['env_steps'] / 1000:g}k:{point['mean_return']:.0f}" for point in result.get("curve", []))
+    return (
+        f"{task_of(result)} {setting_of(result)} {spec['method']} seed {spec['seed']}: return {result['final_return']:.1f}"
+        f" in {result['seconds'] / 60:.1f} min [{curve}]"
+    )
+
+
+def summary_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per run: the fields of ``summary.json``."""
+    rows = []
+    for result in results:
+        spec = result["spec"]
+        row = {
+            "task": task_of(result),
+            "method": spec["method"],
+            "setting": setting_of(result),
+            "seed": spec["seed"],
+            "image_size": spec["env_kwargs"]["image_size"],
+            "env_steps": result["env_steps"],
+            "final_return": result["final_return"],
+            "wall_s": result["seconds"],
+            "agent_steps_per_s": spec["steps"] / result["seconds"],
+        }
+        for name, zero_shot in result.get("zero_shot", {}).items():
+            row[f"zero_shot_{name.replace(' ', '_')}"] = zero_shot["final_return"]
+        rows.append(row)
+    return rows
+
+
+def _group(rows: list[dict[str, Any]], **match: Any) -> list[dict[str, Any]]:
+    return [row for row in rows if all(row[key] == value for key, value in match.items())]
+
+
+def summarize(results: list[dict[str, Any]], args: argparse.Namespace) -> str:
+    rows = summary_rows(results)
+    lines = []
+    for task in args.tasks:
+        task_rows = _group(rows, task=task)
+        if not task_rows:
+            continue
+        repeat = TASKS[task][2]
+        lines += [
+            f"## {task} (action repeat {repeat}), return at {args.env_steps // 1000}k environment steps",
+            "",
+            "| method | setting | px | seeds | return (mean ± SE) | min per run | agent steps / s |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for setting in SETTINGS:
+            for method in METHOD_CHOICES:
+                for size in sorted({row["image_size"] for row in task_rows}, reverse=True):
+                    chosen = _group(task_rows, setting=setting, method=method, image_size=size)
+                    if not chosen:
+                        continue
+                    mean, sem = mean_and_sem([row["final_return"] for row in chosen])
+                    minutes = np.mean([row["wall_s"] for row in chosen]) / 60
+                    speed = np.mean([row["agent_steps_per_s"] for row in chosen])
+                    lines.append(
+                        f"| ours: {METHOD_LABELS[method]} | {SETTING_LABELS[setting]} | {size} | {len(chosen)} | "
+                        f"{format_mean_sem(mean, sem)} | {minutes:.0f} | {speed:.2f} |"
+                    )
+        for name, (mean, std) in PUBLISHED_ROWS[task].items():
+            lines.append(f"| published: {name} | no distractor | 84 | 10 | {mean} ± {std} (std) | | |")
+        lines += ["", f"Published rows: {PUBLISHED_SOURCE}.", ""]
+        ours_drq = _group(task_rows, setting="none", method="drq", image_size=84)
+        if ours_drq:
+            mean, sem = mean_and_sem([row["final_return"] for row in ours_drq])
+            verdict = "meets" if mean >= DRQ_AIM[task] else "falls short of"
+            lines += [
+                f"Our DrQ ({len(ours_drq)} seeds): {format_mean_sem(mean, sem)}, which {verdict} the aim of "
+                f"{DRQ_AIM[task]} (DrQ's published mean minus one published std).",
+                "",
+            ]
+        zero_shot_keys = [f"zero_shot_{name.replace(' ', '_')}" for name in ZERO_SHOT]
+        clean = [row for row in task_rows if row["setting"] == "none" and zero_shot_keys[0] in row]
+        if clean:
+            lines += [
+                "Zero-shot (trained without distractors, evaluated unchanged; return kept = distractor / clean):",
+                "",
+                "| method | px | seeds | clean | " + " | ".join(ZERO_SHOT) + " | kept: " + " | kept: ".join(ZERO_SHOT) + " |",
+                "|---|---|---|---|" + "---|" * (2 * len(ZERO_SHOT)),
+            ]
+            for method in METHOD_CHOICES:
+                for size in sorted({row["image_size"] for row in clean}, reverse=True):
+                    chosen = _group(clean, method=method, image_size=size)
+                    if not chosen:
+                        continue
+                    base = [row["final_return"] for row in chosen]
+                    cells = [format_mean_sem(*mean_and_sem(base))]
+                    kept = []
+                    for key in zero_shot_keys:
+                        values = [row[key] for row in chosen]
+                        cells.append(format_mean_sem(*mean_and_sem(values)))
+                        kept.append(f"{np.mean(values) / np.mean(base):.2f}" if np.mean(base) > 0 else "n/a")
+                    lines.append(f"| {METHOD_LABELS[method]} | {size} | {len(chosen)} | " + " | ".join(cells + kept) + " |")
+            lines.append("")
+        published_curve = DRQ_PUBLISHED_CURVE.get(task)
+        curves = [result for result in results if task_of(result) == task and result.get("curve")]
+        if published_curve and curves:
+            lines += [
+                "Learning curves against DrQ's published mean curve (return at environment steps):",
+                "",
+                "```",
+                "published DrQ: " + " ".join(f"{steps // 1000}k:{value}" for steps, value in published_curve.items()),
+                *[report(result) for result in curves],
+                "```",
+                "",
+            ]
+    return "\n".join(lines)
+
+
+def plot(results: list[dict[str, Any]], args: argparse.Namespace, output: Path) -> Path | None:
+    """Return over environment steps, mean ± 1 SE over seeds, one panel per (task, setting), one line per method and
+    image size; DrQ's published mean curve where we have it."""
+    from sb3_dbc.plotting import plot_learning_curves
+    from sb3_dbc.zoo_logs import AggregateCurve, Run
+
+    curves: dict[str, dict[str, AggregateCurve]] = {}
+    runs: dict[str, dict[str, list[Run]]] = {}
+    for task in args.tasks:
+        repeat = TASKS[task][2]
+        for setting in SETTINGS:
+            panel = f"{task}, {SETTING_LABELS[setting]}"
+            for method in METHOD_CHOICES:
+                chosen = [
+                    result
+                    for result in results
+                    if task_of(result) == task
+                    and setting_of(result) == setting
+                    and result["spec"]["method"] == method
+                    and result.get("curve")
+                ]
+                for size in sorted({result["spec"]["env_kwargs"]["image_size"] for result in chosen}, reverse=True):
+                    sized = [result for result in chosen if result["spec"]["env_kwargs"]["image_size"] == size]
+                    length = min(len(result["curve"]) for result in sized)
+                    steps = np.array([point["env_steps"] for point in sized[0]["curve"][:length]])
+                    values = np.array([[point["mean_return"] for point in result["curve"][:length]] for result in sized])
+                    mean, sem = mean_and_sem_along(values, axis=0)
+                    label = f"{METHOD_LABELS[method]}, {size} px"
+                    curves.setdefault(panel, {})[label] = AggregateCurve(steps, mean, sem, len(sized))
+                    runs.setdefault(panel, {})[label] = [
+                        Run(label, panel, Path(result["spec"]["folder"]), result["spec"]["seed"], repeat) for result in sized
+                    ]
+            if panel in curves and setting == "none" and task in DRQ_PUBLISHED_CURVE:
+                published = DRQ_PUBLISHED_CURVE[task]
+                label = "DrQ, published mean of 10 seeds"
+                steps = np.array(list(published))
+                curves[panel][label] = AggregateCurve(
+                    steps, np.array(list(published.values()), float), np.full(len(steps), np.nan), 10
+                )
+                runs[panel][label] = [Run(label, panel, Path("."), None, repeat)]
+    if not curves:
+        return None
+    return plot_learning_curves(
+        curves,
+        runs,
+        output / "learning_curves.png",
+        title="PlaNet benchmark, 100k environment steps: return, mean ± 1 SE over seeds",
+        legend_outside=True,
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--tasks", nargs="+", default=["cartpole-swingup"], choices=list(TASKS))
+    parser.add_argument("--settings", nargs="+", default=["none"], choices=list(SETTINGS))
+    parser.add_argument("--methods", nargs="+", default=["drq", "dbcsac"], choices=list(METHOD_CHOICES))
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument("--env-steps", type=int, default=ENV_STEPS, help=f"environment steps per run ({ENV_STEPS})")
+    parser.add_argument("--eval-every", type=int, default=EVAL_EVERY_ENV_STEPS, help="environment steps between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES)
+    parser.add_argument("--precision", default="bf16", choices=["float32", "bf16", "auto"])
+    parser.add_argument("--workers", type=int, default=2, help="runs trained at once")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per run (default 1)")
+    parser.add_argument("--output", default=str(OUTPUT), help=f"run folders and summary (default {OUTPUT})")
+    parser.add_argument("--summary-only", action="store_true", help="no training: summarise the stored runs")
+    parser.add_argument("--publish", action="store_true", help=f"copy the per-run JSON and the summary to {PUBLISHED}")
+    parser.add_argument("--quick", action="store_true", help="smoke run: one seed, 32 px, 1600 environment steps")
+    args = parser.parse_args()
+    if args.quick:
+        args.seeds, args.image_size, args.env_steps, args.eval_every, args.eval_episodes = args.seeds[:1], 32, 1600, 800, 1
+        args.output = str(Path(args.output) / "quick")
+    output = Path(args.output)
+    limit_threads()
+    start = time.perf_counter()
+    specs = make_specs(args)
+    if not args.quick:
+        restored = restore_published(specs, PUBLISHED / "runs", lambda spec: run_name(asdict(spec)))
+        print(f"{restored} runs restored from {PUBLISHED / 'runs'}")
+    if args.summary_only:
+        results = [result for result in (load_result(spec) for spec in specs) if result is not None]
+    else:
+        results = run_sweep(specs, args.workers, report, threads=args.threads)
+    wall = None if args.summary_only else (time.perf_counter() - start) / 60
+    header = sweep_header(results, len(specs), args.workers, wall)
+    text = f"{header} Torch threads per run: {args.threads}; precision {args.precision}.\n\n{summarize(results, args)}"
+    print(text)
+    output.mkdir(parents=True, exist_ok=True)
+    summary_md, summary_json = output / "summary.md", output / "summary.json"
+    summary_md.write_text(text + "\n")
+    summary_json.write_text(
+        json.dumps({"machine": describe_machine(), "rows": summary_rows(results), "published": PUBLISHED_ROWS}, indent=2)
+    )
+    figure = plot(results, args, output) if results else None
+    if figure is not None:
+        print(f"figure: {figure}")
+    if args.publish:
+        runs_out = PUBLISHED / "runs"
+        runs_out.mkdir(parents=True, exist_ok=True)
+        for result in results:
+            (runs_out / f"{run_name(result['spec'])}.json").write_text(json.dumps(result, indent=1))
+        for path in [summary_md, summary_json, *([figure] if figure else [])]:
+            shutil.copy(path, PUBLISHED / path.name)
+        print(f"published to {PUBLISHED}")
+
+
+if __name__ == "__main__":
+    main()
