@@ -1,0 +1,159 @@
+"""benchmarks/planet100k.py and the resumable runs it is built on (sb3_dbc.experiments.sweep, checkpoint_freq)."""
+
+import argparse
+import json
+import multiprocessing
+import time
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import pytest
+import yaml
+from benchmark_modules import load_benchmark
+
+from sb3_dbc.experiments import sweep
+from sb3_dbc.experiments.sweep import RunSpec, merge_kwargs, train_run
+
+planet = load_benchmark("planet100k")
+CONFIGS = Path(__file__).resolve().parents[1] / "zoo_configs"
+
+
+def tiny_spec(folder: Path, **overrides) -> RunSpec:
+    settings = dict(
+        method="drq",
+        domain="cartpole",
+        task="swingup",
+        seed=3,
+        steps=160,
+        folder=str(folder),
+        env_kwargs={"image_size": 32, "action_repeat": 8, "render_quality": "fast"},
+        model_kwargs={"batch_size": 8, "learning_starts": 10, "policy_kwargs": {"net_arch": [16, 16]}},
+        eval_freq=20,
+        eval_episodes=1,
+        final_episodes=1,
+        checkpoint_freq=20,
+    )
+    return RunSpec(**{**settings, **overrides})
+
+
+def test_a_killed_run_continues_from_its_checkpoint_and_keeps_its_curve(tmp_path):
+    reference = train_run(tiny_spec(tmp_path / "uninterrupted"))
+    assert reference["resumed_from"] is None
+    assert [point["timesteps"] for point in reference["curve"]] == list(range(20, 161, 20))
+    assert not (tmp_path / "uninterrupted" / "checkpoints").exists()  # removed once the run is complete
+
+    spec = tiny_spec(tmp_path / "killed")
+    process = multiprocessing.get_context("spawn").Process(target=train_run, args=(spec,))
+    process.start()
+    checkpoints = tmp_path / "killed" / "checkpoints"
+    deadline = time.monotonic() + 120
+    while not list(checkpoints.glob("step_*/manifest.json")) and time.monotonic() < deadline:
+        time.sleep(0.02)
+    process.kill()  # SIGKILL: no clean-up runs
+    process.join()
+    assert not (tmp_path / "killed" / "result.json").exists(), "the run finished before it could be killed"
+
+    result = train_run(spec)
+    step = result["resumed_from"]
+    assert step is not None and step % 20 == 0 and 0 < step < 160
+    assert [point["timesteps"] for point in result["curve"]] == list(range(20, 161, 20))
+    # The evaluations before the checkpoint are the uninterrupted run's: same weights, same seeded fresh envs.
+    before = [point["mean_return"] for point in result["curve"] if point["timesteps"] <= step]
+    assert before == [point["mean_return"] for point in reference["curve"][: len(before)]]
+    assert result["curve"][-1]["mean_return"] == result["final_return"]
+    assert set(result["loop_seconds"]) == {"acting", "updates_and_checkpoints", "evaluations", "final_evaluation"}
+    assert not checkpoints.exists()
+    stored = json.loads((tmp_path / "killed" / "result.json").read_text())
+    assert sweep.load_result(spec) == stored  # a rerun of the sweep skips it
+
+
+def test_checkpointed_specs_refuse_probes_and_bad_frequencies(tmp_path):
+    with pytest.raises(ValueError, match="checkpoint_freq must be an integer >= 0, got -1"):
+        tiny_spec(tmp_path, checkpoint_freq=-1)
+    with pytest.raises(ValueError, match="checkpoint_freq and probes cannot be combined"):
+        tiny_spec(tmp_path, probes={"held-out video": "probe.npy"})
+
+
+def test_drq_method_has_the_values_of_zoo_configs_drq_yml():
+    entry = yaml.safe_load((CONFIGS / "drq.yml").read_text())["sb3_dbc/cartpole-swingup-v0"]
+    _, _, kwargs = sweep.METHODS["drq"]
+    merged = merge_kwargs(planet.PLANET_MODEL_KWARGS, kwargs)
+    for key in ("augmentation", "augmentation_kwargs", "encoder_tau", "ent_coef_lr", "batch_size", "learning_starts"):
+        assert merged[key] == entry[key], key
+    assert list(merged["ent_coef_betas"]) == entry["ent_coef_betas"]
+    assert merged["policy_kwargs"] == {
+        "net_arch": [1024, 1024],
+        "features_extractor_kwargs": {"features_dim": 50, "use_tanh": True},
+    }
+    assert entry["buffer_size"] == merged["buffer_size"] == 100_000
+
+
+def _args(**overrides) -> argparse.Namespace:
+    settings = dict(
+        tasks=["cartpole-swingup"],
+        settings=["none"],
+        methods=["drq", "dbcsac"],
+        seeds=[0, 1],
+        image_size=84,
+        env_steps=100_000,
+        eval_every=10_000,
+        eval_episodes=10,
+        precision="bf16",
+        output="out",
+        quick=False,
+    )
+    return argparse.Namespace(**{**settings, **overrides})
+
+
+def test_specs_follow_the_benchmark_protocol():
+    specs = planet.make_specs(_args())
+    assert len(specs) == 4
+    spec = specs[0]
+    assert (spec.method, spec.steps, spec.eval_freq, spec.checkpoint_freq) == ("drq", 12_500, 1250, 1250)
+    assert spec.env_kwargs == {"image_size": 84, "action_repeat": 8, "frame_stack": 3, "distractor": "none"}
+    assert spec.eval_episodes == spec.final_episodes == 10
+    assert set(spec.zero_shot) == {"natural video", "ideal gas"}
+    assert spec.model_kwargs["precision"] == "bf16" and spec.model_kwargs["batch_size"] == 128
+    assert Path(spec.folder).name == "cartpole-swingup_none_drq_s0_84px_100000"
+    video = planet.make_specs(_args(settings=["video"], methods=["sac"], seeds=[0]))[0]
+    assert video.env_kwargs["distractor"] == "video" and video.zero_shot == {}
+
+
+def _fake_result(spec: RunSpec, final: float, zero_shot: float) -> dict:
+    curve = [{"timesteps": 1250, "env_steps": 10_000, "mean_return": final / 2, "returns": [final / 2], "seconds": 60}]
+    return {
+        "spec": asdict(spec),
+        "final_return": final,
+        "env_steps": 100_000,
+        "seconds": 3600.0,
+        "curve": curve,
+        "zero_shot": {name: {"final_return": zero_shot} for name in spec.zero_shot},
+    }
+
+
+def test_summary_puts_ours_next_to_the_published_rows_and_judges_the_drq_aim():
+    specs = planet.make_specs(_args())
+    finals = {("drq", 0): 700.0, ("drq", 1): 660.0, ("dbcsac", 0): 300.0, ("dbcsac", 1): 320.0}
+    results = [_fake_result(spec, finals[spec.method, spec.seed], 100.0) for spec in specs]
+    rows = planet.summary_rows(results)
+    assert rows[0] == {
+        "task": "cartpole-swingup",
+        "method": "drq",
+        "setting": "none",
+        "seed": 0,
+        "image_size": 84,
+        "env_steps": 100_000,
+        "final_return": 700.0,
+        "wall_s": 3600.0,
+        "agent_steps_per_s": 12_500 / 3600,
+        "zero_shot_natural_video": 100.0,
+        "zero_shot_ideal_gas": 100.0,
+    }
+    text = planet.summarize(results, _args())
+    assert "| ours: DrQ (K = M = 2) | no distractor | 84 | 2 | 680.0 ± 20.0 | 60 | 3.47 |" in text
+    assert "| published: DrQ | no distractor | 84 | 10 | 759 ± 92 (std) | | |" in text
+    assert "680.0 ± 20.0, which meets the aim of 667" in text
+    assert "| DBCSAC | 84 | 2 | 310.0 ± 10.0 | 100.0 ± 0.0 | 100.0 ± 0.0 | 0.32 | 0.32 |" in text
+    short = [replace(spec) for spec in specs if spec.method == "drq"]
+    text = planet.summarize([_fake_result(spec, 600.0, 0.0) for spec in short], _args())
+    assert "which falls short of the aim of 667" in text
