@@ -15,7 +15,9 @@ A checkpoint is one folder ``<folder>/step_<N>/`` holding
 
 Writes are atomic: the parts go into a hidden temporary folder (``.step_<N>.tmp-<pid>``) that is renamed to
 ``step_<N>`` once complete, so a kill during a write leaves no folder that looks like a checkpoint; older
-checkpoints beyond ``keep_last`` are deleted only after the new one is complete.
+checkpoints beyond ``keep_last`` are deleted only after the new one is complete. A write that fails (a part that
+cannot be saved, a full disk) removes its temporary folder and raises :class:`CheckpointWriteError` saying what
+failed; the complete checkpoints already there are kept.
 
 The episode in progress is not saved. **A resumed run starts a fresh episode**: SB3's ``_last_obs`` is replaced by
 the observation of an env reset seeded with the checkpoint's ``episode_seed`` (derived from the model's seed and the
@@ -49,6 +51,7 @@ from sb3_dbc.objective_sac.saving import _import_class, class_path
 
 __all__ = [
     "CheckpointError",
+    "CheckpointWriteError",
     "ResumableCheckpoint",
     "complete_checkpoints",
     "latest_checkpoint",
@@ -72,6 +75,11 @@ _RNG_SEARCH_DEPTH = 8
 
 class CheckpointError(ValueError):
     """A checkpoint folder that cannot be resumed: missing, incomplete, or with parts from different steps."""
+
+
+class CheckpointWriteError(RuntimeError):
+    """A checkpoint that could not be written (a part that cannot be saved, a full disk); the message says what
+    failed. Its temporary folder is removed and the complete checkpoints already in the folder are kept."""
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -119,8 +127,14 @@ def _walk_generators(root: Any) -> dict[str, Any]:
         if id(obj) in seen or depth > _RNG_SEARCH_DEPTH:
             return
         seen.add(id(obj))
-        if isinstance(obj, (gym.Space, gym.Env)):
-            obj.np_random  # noqa: B018  (creates a lazily made generator, so a fresh env has it to restore into)
+        # Create the lazily made generators, so that a fresh env has them to restore into.
+        if isinstance(obj, gym.Space):
+            obj.np_random  # noqa: B018
+        elif isinstance(obj, gym.Env) and not isinstance(obj, gym.Wrapper):  # a wrapper has no generator of its own
+            # Gymnasium's own property: an env may override np_random (shimmy's dm-control env returns the task's
+            # RandomState), and its `_np_random` would then exist only after a seeded reset: in the saved env, not
+            # yet in the fresh one being resumed.
+            gym.Env.np_random.fget(obj)  # type: ignore[attr-defined]
         try:
             attributes = vars(obj)
         except TypeError:
@@ -370,23 +384,74 @@ def write_checkpoint(
     final = folder / f"{_PREFIX}{step}"
     temporary = folder / f".{_PREFIX}{step}.tmp-{os.getpid()}"
     shutil.rmtree(temporary, ignore_errors=True)
-    temporary.mkdir()
+    doing = ["creating the temporary folder"]  # what the write was doing, for the message if it fails
+    try:
+        temporary.mkdir()
+        parts, n_transitions = _write_parts(model, temporary, step, total, extra, doing)
+        doing[0] = f"renaming {temporary.name} to {final.name}"
+        _install(temporary, final)
+    except BaseException as error:
+        # Nothing is left of the failed write; the complete checkpoints already there are untouched.
+        shutil.rmtree(temporary, ignore_errors=True)
+        if not isinstance(error, Exception):  # KeyboardInterrupt, SystemExit: cleaned up, passed on
+            raise
+        kept = [path.name for _, path in complete_checkpoints(folder)]
+        raise CheckpointWriteError(
+            f"The checkpoint at step {step} could not be written into {folder}: {doing[0]} failed "
+            f"({type(error).__name__}: {error}). Its temporary folder was removed; the complete checkpoints "
+            f"already there are kept ({', '.join(kept) or 'none'}), so the run can still be resumed from them"
+        ) from error
+    if keep_last is not None:
+        for _, old in complete_checkpoints(folder)[:-keep_last]:
+            try:
+                shutil.rmtree(old)
+            except OSError as error:  # the new checkpoint is complete: a leftover older one is no reason to stop
+                warnings.warn(f"Could not delete the older checkpoint {old} (keep_last={keep_last}): {error}", stacklevel=2)
+    if verbose >= 1:
+        total_bytes = sum(entry["bytes"] for entry in parts.values())
+        buffer_bytes = parts["replay_buffer"]["bytes"]
+        per = f", {_size_text(buffer_bytes / n_transitions)} per transition" if n_transitions else ""
+        print(
+            f"Checkpoint at step {step}: {final} ({_size_text(total_bytes)}: model {_size_text(parts['model']['bytes'])}, "
+            f"replay buffer {_size_text(buffer_bytes)} for {n_transitions} transitions{per})"
+        )
+    return final
 
+
+def _write_parts(
+    model: OffPolicyAlgorithm, temporary: Path, step: int, total: int, extra: dict[str, Any] | None, doing: list[str]
+) -> tuple[dict[str, Any], int]:
+    """Write every part of a checkpoint and its manifest (last) into ``temporary``, each flushed to disk.
+
+    :param model: the model (see :func:`write_checkpoint`)
+    :param temporary: the empty temporary folder
+    :param step: the model's step
+    :param total: the run's requested total
+    :param extra: the manifest's ``"extra"``
+    :param doing: a one-item list set to what is being written, for the caller's message if a write fails
+    :return: the manifest's ``parts`` and the number of stored transitions
+    """
+    doing[0] = f"saving the model ({PARTS['model']})"
     model.save(temporary / PARTS["model"])
     buffer = model.replay_buffer
+    assert buffer is not None  # checked by write_checkpoint
+    doing[0] = f"saving the replay buffer ({PARTS['replay_buffer']})"
     setattr(buffer, _BUFFER_STEP, step)
     try:
         model.save_replay_buffer(temporary / PARTS["replay_buffer"])
     finally:
         delattr(buffer, _BUFFER_STEP)
+    doing[0] = f"saving the random states ({PARTS['state']})"
     th.save({"step": step, "random_states": random_states(model)}, temporary / PARTS["state"])
     written = ["model", "replay_buffer", "state"]
     vec_normalize = model.get_vec_normalize_env()
     if vec_normalize is not None:
+        doing[0] = f"saving the VecNormalize statistics ({PARTS['vecnormalize']})"
         with open(temporary / PARTS["vecnormalize"], "wb") as file:
             pickle.dump({"step": step, "obs_rms": vec_normalize.obs_rms, "ret_rms": vec_normalize.ret_rms}, file)
         written.append("vecnormalize")
 
+    doing[0] = "flushing the parts to disk"
     parts = {}
     for part in written:
         path = temporary / PARTS[part]
@@ -406,24 +471,29 @@ def write_checkpoint(
         "parts": parts,
         "extra": extra or {},
     }
+    doing[0] = f"writing {MANIFEST}"
     (temporary / MANIFEST).write_text(json.dumps(manifest, indent=2))
     _fsync(temporary / MANIFEST)
-    if final.exists():
-        # The same step written again (a resumed run that had not advanced): the new copy replaces it only now.
-        shutil.rmtree(final)
-    os.replace(temporary, final)
-    if keep_last is not None:
-        for _, old in complete_checkpoints(folder)[:-keep_last]:
-            shutil.rmtree(old)
-    if verbose >= 1:
-        total_bytes = sum(entry["bytes"] for entry in parts.values())
-        buffer_bytes = parts["replay_buffer"]["bytes"]
-        per = f", {_size_text(buffer_bytes / n_transitions)} per transition" if n_transitions else ""
-        print(
-            f"Checkpoint at step {step}: {final} ({_size_text(total_bytes)}: model {_size_text(parts['model']['bytes'])}, "
-            f"replay buffer {_size_text(buffer_bytes)} for {n_transitions} transitions{per})"
-        )
-    return final
+    return parts, n_transitions
+
+
+def _install(temporary: Path, final: Path) -> None:
+    """Rename the complete ``temporary`` folder to ``final``.
+
+    A checkpoint already at ``final`` (the same step written again) is moved aside first and deleted only once
+    the new one is in place; it is put back if the rename fails.
+    """
+    if not final.exists():
+        os.replace(temporary, final)
+        return
+    replaced = final.with_name(f".{final.name}.replaced-{os.getpid()}")
+    os.replace(final, replaced)
+    try:
+        os.replace(temporary, final)
+    except BaseException:
+        os.replace(replaced, final)
+        raise
+    shutil.rmtree(replaced, ignore_errors=True)
 
 
 def _algorithm_class(manifest: dict[str, Any], algorithm: type[BaseAlgorithm] | None, path: Path) -> type[BaseAlgorithm]:

@@ -26,15 +26,15 @@ What this module adds to rl_zoo3 2.9.x (:func:`register_zoo` does it):
     without pandas (rl_zoo3's needs it; it is not installed) and an optimization-history PNG instead of plotly
     windows;
   - loads ``--trial-id 0`` too (rl_zoo3 tests ``if trial_id:`` and skips trial 0);
-  - turns a bad hyperparameter or env keyword argument (a typo in ``-params``, an out-of-range ``--env-kwargs``
-    value), refused by the package's own checks while the envs and the model are built, into a
-    :class:`SetupError` naming it, which ``sb3-dbc train`` prints as one line (exit code 2).
+  - turns a bad hyperparameter or env keyword argument (a typo in ``-params``, an out-of-range or wrong-type
+    ``--env-kwargs`` value), refused by the package's own checks while the envs and the model are built, into a
+    :class:`SetupError` naming it, which ``sb3-dbc train`` prints as one line (exit code 2); a setup that fails
+    removes the run folder it created (rl_zoo3 leaves an empty ``<env>_<N>`` folder behind).
 """
 
 from __future__ import annotations
 
 import csv
-import functools
 import importlib
 import inspect
 import linecache
@@ -256,6 +256,46 @@ def _unknown_keyword_hint(error: BaseException, entry_point: Any) -> str | None:
     return f"unknown env keyword argument {name!r}{close_match_hint(name, accepted)}; accepted: {', '.join(accepted)}"
 
 
+def _check_behind(error: BaseException) -> BaseException | None:
+    """The package's own check behind ``error`` where Gymnasium re-raised it.
+
+    ``gym.make`` turns a ``TypeError`` of the env creator into a new one of the same type, ``"<message> was raised
+    from the environment creator for <id> with kwargs (...)"``, raised from its own code (so not recognised by
+    :func:`is_input_check`), with the original as its context.
+
+    :param error: an error raised while an env was made
+    :return: the original error if it is one of the package's checks, else ``None``
+    """
+    original = error.__context__
+    if original is None or type(original) is not type(error) or not str(error).startswith(str(original)):
+        return None
+    return original if is_input_check(original) else None
+
+
+class _ContinuedRun:
+    """Stands in for a resumed model in rl_zoo3's ``learn``: ``learn`` continues the run's counters
+    (``reset_num_timesteps=False``); every other attribute is the model's."""
+
+    def __init__(self, model: Any) -> None:
+        """:param model: the model loaded from the checkpoint."""
+        self._model = model
+
+    def learn(self, total_timesteps: int, **kwargs: Any) -> Any:
+        """
+        The model's ``learn``, continuing its counters.
+
+        :param total_timesteps: the steps left to the run's total
+        :param kwargs: rl_zoo3's other ``learn`` arguments (callbacks, log interval)
+        :return: the model
+        """
+        return self._model.learn(total_timesteps, reset_num_timesteps=False, **kwargs)
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "_model":  # not set yet (a copy being made): no endless lookup
+            raise AttributeError(name)
+        return getattr(self._model, name)
+
+
 def _as_kwargs(value: Any, what: str) -> dict[str, Any]:
     if value is None:
         return {}
@@ -376,18 +416,17 @@ class DBCExperimentManager(ExperimentManager):
             print(f"The run already reached its {self.resume_manifest['total_timesteps']} timesteps: nothing to resume")
             return
         # rl_zoo3's learn (interrupt handling, closing the envs) with the counters kept: learn(remaining,
-        # reset_num_timesteps=False) continues num_timesteps, the update counter and the tensorboard run.
+        # reset_num_timesteps=False) continues num_timesteps, the update counter and the tensorboard run. A stand-in
+        # passes that flag: nothing is set on the model, whose save() (checkpoints, best model) pickles its attributes.
         self.n_timesteps = remaining
-        original_learn = model.learn
-        model.learn = functools.partial(original_learn, reset_num_timesteps=False)
-        try:
-            super().learn(model)
-        finally:
-            del model.learn
+        super().learn(_ContinuedRun(model))  # type: ignore[arg-type]
 
     def setup_experiment(self) -> tuple[Any, dict[str, Any]] | None:
         """
         rl_zoo3's setup (envs, callbacks, model), with the package's refusals of bad input as :class:`SetupError`.
+
+        A setup that fails leaves nothing behind: the run folder it created (``<log folder>/<algo>/<env>_<N>``, with
+        the monitor files of its envs) is removed again, and so are the log folders above it that it created.
 
         :raises SetupError: a hyperparameter (YAML entry or ``-params``) refused by the model's constructor, or an
             env keyword argument refused while an env is made (see :meth:`create_envs`).
@@ -396,12 +435,13 @@ class DBCExperimentManager(ExperimentManager):
             require_tensorboard(None if self.optimize_hyperparameters else self.tensorboard_log)
         except ImportError as error:
             raise SetupError(f"-tb {self.tensorboard_log}: {error}") from error
+        # The folders this setup creates (none when resuming: the run folder is the user's).
+        created = [] if self.resume_run is not None else _missing_folders(Path(self.save_path))
         try:
             result = super().setup_experiment()
-        except SetupError:
-            raise
-        except (ValueError, TypeError) as error:
-            if not is_input_check(error):
+        except BaseException as error:
+            _remove_created_folders(created)
+            if isinstance(error, SetupError) or not isinstance(error, (ValueError, TypeError)) or not is_input_check(error):
                 raise
             raise SetupError(f"{self.algo} hyperparameters (config entry and -params): {error}") from error
         if result is None or self.resume_run is None:
@@ -436,6 +476,9 @@ class DBCExperimentManager(ExperimentManager):
             source = sources if eval_env else "env_kwargs (config entry), --env-kwargs"
             if is_input_check(error):
                 raise SetupError(f"{what} ({source}): {error}") from error
+            original = _check_behind(error)
+            if original is not None:  # one of our checks that Gymnasium re-raised (a wrong-type value)
+                raise SetupError(f"{what} ({source}): {original}") from original
             hint = _unknown_keyword_hint(error, gym.spec(self.env_name.gym_id).entry_point)
             if hint is None:
                 raise
@@ -545,6 +588,28 @@ class DBCExperimentManager(ExperimentManager):
             print(f"Optimization history: {log_path}_history.png")
         except (ImportError, ValueError, RuntimeError) as error:
             warnings.warn(f"Could not plot the optimization history: {error}")
+
+
+def _missing_folders(folder: Path) -> list[Path]:
+    """``folder`` and those of its parents that do not exist yet, innermost first."""
+    missing = []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    return missing
+
+
+def _remove_created_folders(created: list[Path]) -> None:
+    """Remove what a failed setup wrote: the run folder (it did not exist before the setup: everything in it is the
+    setup's: config folder, monitor files), then each parent it created, only while it is empty."""
+    if not created:
+        return
+    shutil.rmtree(created[0], ignore_errors=True)
+    for folder in created[1:]:
+        try:
+            folder.rmdir()
+        except OSError:  # not empty (another run wrote into it meanwhile) or already gone
+            return
 
 
 def _trim_monitor_files(folder: Path, steps_per_env: int) -> None:

@@ -1,15 +1,20 @@
 """Resumable checkpoints (sb3_dbc.checkpoints): a killed run resumes exactly where its last checkpoint stopped."""
 
+import contextlib
+import io
 import json
 import os
 import pickle
 import random
+import re
 import shutil
 import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +23,7 @@ import torch as th
 from dbc_fakes import FrameStackedTinyImageEnv, TinyStateEnv, single_thread, tiny, tiny_dbc_kwargs  # noqa: F401  (single_thread is a fixture)
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_dbc
@@ -25,11 +31,13 @@ from sb3_dbc import DBCSAC, ResumableCheckpoint
 from sb3_dbc.buffers import FrameStackReplayBuffer
 from sb3_dbc.checkpoints import (
     CheckpointError,
+    CheckpointWriteError,
     complete_checkpoints,
     episode_seed,
     latest_checkpoint,
     load_checkpoint,
     start_fresh_episode,
+    write_checkpoint,
 )
 
 pytestmark = pytest.mark.usefixtures("single_thread")
@@ -307,6 +315,51 @@ def test_keep_last_deletes_older_checkpoints_and_prints_disk_use(tmp_path, capsy
     assert sorted(path.name for path in folder.iterdir()) == ["step_40", "step_50"]
 
 
+def test_a_failed_write_keeps_the_previous_checkpoint_and_says_why(tmp_path):
+    folder = tmp_path / "checkpoints"
+    model = pixel_model()
+    model.learn(30, callback=ResumableCheckpoint(folder, save_freq=20, keep_last=1, verbose=0))
+    assert [step for step, _ in complete_checkpoints(folder)] == [20]
+    model.unpicklable = threading.Lock()  # what an env holding MuJoCo objects did to a resumed CLI model
+    for _ in range(2):  # a new step, then (after a good write) the same step again
+        with pytest.raises(CheckpointWriteError) as caught:
+            write_checkpoint(model, folder, keep_last=1)
+        message = str(caught.value)
+        assert "The checkpoint at step 30 could not be written" in message
+        assert "saving the model (model.zip) failed (TypeError: cannot pickle '_thread.lock' object)" in message
+        kept = [path.name for _, path in complete_checkpoints(folder)]
+        assert f"the complete checkpoints already there are kept ({', '.join(kept)})" in message
+        assert sorted(path.name for path in folder.iterdir()) == kept  # no temporary folder left
+        del model.unpicklable
+        write_checkpoint(model, folder, keep_last=1)
+        assert [step for step, _ in complete_checkpoints(folder)] == [30]  # keep_last deletes only after success
+        model.unpicklable = threading.Lock()
+    assert kept == ["step_30"]
+    del model.unpicklable
+    resumed, _ = load_checkpoint(folder, pixel_env())
+    assert resumed.num_timesteps == 30
+
+
+def test_readme_steps_on_a_dmc_env_restore_every_generator(tmp_path):
+    """The README's Python steps (a model with a seed on ``make_dmc_env``, resumed onto a new one): every generator
+    of the saved env is found in the new env, so resuming does not warn. Shimmy's dm-control env overrides
+    ``np_random``; its gymnasium ``_np_random`` exists only after a seeded reset, which the new env has not had."""
+
+    def make_env():
+        return sb3_dbc.make_dmc_env("cartpole", "swingup", image_size=32, action_repeat=8, render_quality="fast")
+
+    folder = tmp_path / "ckpt"
+    model = DBCSAC("CnnPolicy", make_env(), **tiny_dbc_kwargs(seed=1, learning_starts=10))
+    model.learn(30, callback=ResumableCheckpoint(folder, save_freq=20, keep_last=2, verbose=0))
+    saved = th.load(folder / "step_20" / "state.pt", weights_only=False)["random_states"]["env"]
+    assert any(path.endswith("._np_random") and "_task" not in path for path in saved)  # the lazily made one
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        resumed = sb3_dbc.resume(folder, make_env())
+    assert resumed.num_timesteps == 30
+    assert not [str(warning.message) for warning in caught if "random generator" in str(warning.message)]
+
+
 def test_vecnormalize_statistics_are_restored(tmp_path):
     def make_env():
         return VecNormalize(DummyVecEnv([lambda: TinyStateEnv(max_steps=15)]))
@@ -380,3 +433,105 @@ def test_cli_killed_run_resumes_in_the_same_folder(tmp_path):
         assert evaluations["timesteps"].tolist() == [20, 40, 60]  # appended after the checkpoint's, not restarted
     monitor = (run / "0.monitor.csv").read_text().splitlines()[2:]
     assert sum(int(row.split(",")[1]) for row in monitor) <= 60
+
+
+def _train_until_killed(args, env, kill_after=None, delay=0.0):
+    """Run ``python -m sb3_dbc <args>``; SIGKILL it ``delay`` seconds after it prints "Checkpoint at step
+    <kill_after>:" (``None``: let it finish). Return its exit code and output."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "sb3_dbc", *args], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True
+    )
+    lines = []
+    try:
+        for line in process.stdout:
+            lines.append(line)
+            if kill_after is not None and line.startswith(f"Checkpoint at step {kill_after}:"):
+                time.sleep(delay)  # a random step after the checkpoint: maybe mid-rollout, maybe mid-write
+                os.kill(process.pid, signal.SIGKILL)
+                break
+        process.wait(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.kill(process.pid, signal.SIGKILL)
+            process.wait()
+        process.stdout.close()
+    return process.returncode, "".join(lines)
+
+
+def test_cli_run_killed_twice_at_random_points_equals_an_uninterrupted_run(tmp_path, monkeypatch):
+    """Kill, resume, kill the resumed run, resume again: every resumed run writes checkpoints, evaluates and saves a
+    best model, and the final model and replay buffer are bit for bit those of an uninterrupted run that starts a
+    fresh episode at the two resumed steps."""
+    from cli_fixtures import ENV_ID, TINY_ENTRY, write_config
+
+    from sb3_dbc import zoo
+    from sb3_dbc.cli import main
+
+    total, every = 240, 20
+    config = write_config(tmp_path / "tiny.yml", {ENV_ID: {**TINY_ENTRY, "n_timesteps": total, "learning_starts": 20}})
+    common = ["train", "--env", ENV_ID, "-conf", config, "--eval-freq", str(every), "--eval-episodes", "1", "--seed", "5"]
+    common += ["--num-threads", "1", "--checkpoint-freq", str(every), "--save-replay-buffer"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONUNBUFFERED": "1"}
+    rng = random.Random(27)  # the kill points
+    logs = tmp_path / "logs"
+    run = logs / "dbcsac" / "sb3_dbc-cartpole-swingup-ideal_gas-v0_1"
+    name = "sb3_dbc-cartpole-swingup-ideal_gas-v0"
+
+    code, output = _train_until_killed([*common, "-f", str(logs)], env, rng.choice([40, 60]), rng.uniform(0, 0.3))
+    assert code == -signal.SIGKILL, output[-3000:]
+    # Make the evaluations before the kill the worst possible, so that the resumed run's first one is a new best
+    # and it saves best_model.zip (the save that shares the checkpoints' model.save()).
+    evaluations_path = run / "evaluations.npz"
+    with np.load(evaluations_path) as saved:
+        evaluations = dict(saved)
+    evaluations["results"] = np.full_like(evaluations["results"], -1e9)
+    np.savez(evaluations_path, **evaluations)
+
+    resumed_at = []
+    for killed in (True, False):
+        # The first resumed run is killed two or three checkpoints after its start, at a random moment.
+        start = int(latest_checkpoint(run / "checkpoints").name.removeprefix("step_"))
+        kill_after = start + every * rng.choice([2, 3]) if killed else None
+        code, output = _train_until_killed(["train", "--resume", str(run)], env, kill_after, rng.uniform(0, 0.3))
+        assert code == (-signal.SIGKILL if killed else 0), output[-3000:]
+        step = int(re.search(r"Resuming .* at step (\d+)", output).group(1))
+        resumed_at.append(step)
+        assert "random generator" not in output  # every saved generator was restored
+        checkpoints = [int(s) for s in re.findall(r"Checkpoint at step (\d+):", output)]
+        assert len(checkpoints) >= 2 and checkpoints[0] == step + every, output[-3000:]
+        assert len(re.findall(r"Eval num_timesteps=(\d+)", output)) >= 2
+        if len(resumed_at) == 1:
+            assert "New best mean reward!" in output
+            best = DBCSAC.load(run / "best_model.zip", buffer_size=1)
+            assert best.num_timesteps > step  # saved by the resumed run (its first evaluation was a new best)
+    assert resumed_at[1] > resumed_at[0]
+    assert not list((run / "checkpoints").glob(".step_*"))
+    with np.load(evaluations_path) as saved:
+        assert saved["timesteps"].tolist() == list(range(every, total + 1, every))
+
+    # The uninterrupted reference: one run, in this process, with a fresh episode at each resumed step.
+    original_create_callbacks = zoo.DBCExperimentManager.create_callbacks
+
+    def create_callbacks(self):
+        original_create_callbacks(self)
+        self.callbacks += [FreshEpisodeAt(step) for step in resumed_at]
+
+    monkeypatch.setattr(zoo.DBCExperimentManager, "create_callbacks", create_callbacks)
+    reference_run = tmp_path / "reference" / "dbcsac" / run.name
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main([*common, "-f", str(tmp_path / "reference")]) == 0
+
+    resumed = DBCSAC.load(run / f"{name}.zip", buffer_size=1)
+    reference = DBCSAC.load(reference_run / f"{name}.zip", buffer_size=1)
+    assert resumed.num_timesteps == reference.num_timesteps == total
+    assert resumed._n_updates == reference._n_updates and resumed._episode_num == reference._episode_num
+    ours, theirs = parameters(resumed), parameters(reference)
+    assert ours.keys() == theirs.keys()
+    for key in ours:
+        assert th.equal(ours[key], theirs[key]), key  # bit for bit
+    for a, b in zip(optimizer_states(resumed), optimizer_states(reference), strict=True):
+        for index, state in a["state"].items():
+            for state_name, value in state.items():
+                assert th.equal(value, b["state"][index][state_name]), state_name
+    assert th.equal(resumed.log_ent_coef, reference.log_ent_coef)
+    assert_same_buffer(load_from_pkl(run / "replay_buffer.pkl"), load_from_pkl(reference_run / "replay_buffer.pkl"))

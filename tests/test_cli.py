@@ -99,14 +99,44 @@ def test_bad_storage(capsys, tiny_config):
             ["--env-kwargs", "imag_size:32"],
             "env keyword argument 'imag_size' (did you mean 'image_size'?); accepted: ",
         ),
+        # Values of the wrong type: the env's own check, which Gymnasium re-raises as its own TypeError.
+        (
+            ["--env-kwargs", "image_size:'32'"],
+            "image_size must be an int or a (height, width) pair of ints in [16, 512], got '32' (str)",
+        ),
+        (["--env-kwargs", "image_size:(32,)"], "image_size must be an int or a (height, width) pair of ints"),
+        (["--env-kwargs", "seed:'x'"], "seed must be an integer in [0, 4294967295], got 'x' (str)"),
+        # Items rl_zoo3 cannot evaluate: the accepted form, with the user's own key and value.
+        (
+            ["--env-kwargs", "render_quality:fast"],
+            "--env-kwargs 'render_quality:fast': fast is not a Python value (name 'fast' is not defined); a string "
+            "needs quotes inside the shell's quotes: render_quality:\"'fast'\"",
+        ),
+        (["-params", "bisim_coef=0.5"], "-params 'bisim_coef=0.5' is not name:value (did you mean bisim_coef:0.5?)"),
+        (
+            ["--eval-env-kwargs", "image_size:(32"],
+            "--eval-env-kwargs 'image_size:(32': the value '(32' is not a Python expression (SyntaxError: ",
+        ),
+        (["-n", "-5"], "-n / --n-timesteps must be an integer >= 1 (agent steps; leave it out for the config's"),
+        (["-n", "0"], "-n / --n-timesteps must be an integer >= 1"),
     ],
 )
 def test_bad_params_and_env_kwargs_stop_before_training(capsys, tiny_config, tmp_path, flags, expected):
     args = ["train", "--env", ENV_ID, "-conf", tiny_config, "-f", str(tmp_path / "logs"), "--num-threads", "1", *flags]
     err = error_of(capsys, args)
     assert err.startswith("sb3-dbc train: error: ") and expected in err
-    assert err.count("\n") == 1 and "Traceback" not in err
-    assert not list(tmp_path.rglob("*.zip"))  # no model was trained or saved
+    assert err.count("\n") == 1 and "Traceback" not in err and "was raised from the environment creator" not in err
+    assert not (tmp_path / "logs").exists()  # a refused run writes nothing: no empty run folder
+
+
+def test_a_refused_run_removes_only_its_own_run_folder(capsys, tiny_config, tmp_path):
+    earlier = tmp_path / "logs" / "dbcsac" / "sb3_dbc-cartpole-swingup-ideal_gas-v0_1"
+    earlier.mkdir(parents=True)
+    (earlier / "0.monitor.csv").write_text("a user's run\n")
+    args = ["train", "--env", ENV_ID, "-conf", tiny_config, "-f", str(tmp_path / "logs"), "--num-threads", "1"]
+    assert "image_size must be" in error_of(capsys, [*args, "--env-kwargs", "image_size:8"])
+    assert [path.name for path in (tmp_path / "logs" / "dbcsac").iterdir()] == [earlier.name]
+    assert (earlier / "0.monitor.csv").read_text() == "a user's run\n"
 
 
 def test_bad_params_through_the_console_entry_point(tiny_config, tmp_path):

@@ -129,3 +129,56 @@ def test_objective_arguments_are_checked_by_the_objective(monkeypatch):
         DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(bisim_coef=-1.0))
     with pytest.raises(ValueError, match="intrinsic_reward_coef"):
         DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(bisim_distance="mico", intrinsic_reward_coef=-1.0))
+
+
+@pytest.mark.parametrize(
+    ("total", "error", "message"),
+    [
+        (-5, ValueError, r"total_timesteps must be an integer >= 0 \(agent steps to train for\), got -5"),
+        ("100", TypeError, r"total_timesteps must be an integer >= 0 .*, got '100' \(str\)"),
+        (2.5, TypeError, r"total_timesteps must be an integer >= 0 .*, got 2.5 \(float\)"),
+    ],
+)
+def test_learn_refuses_a_bad_number_of_steps(total, error, message):
+    # SB3 itself returns at once for a negative total and fails inside its loop for a string.
+    model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny_dbc_kwargs())
+    with pytest.raises(error, match=message):
+        model.learn(total)
+    assert model.learn(2.0).num_timesteps == 2  # a float with an integer value (learn(1e5)) is that integer
+
+
+def test_predict_checks_the_observation():
+    model = DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs())
+    obs = model.observation_space.sample()
+    actions, _ = model.predict(obs, deterministic=True)
+    # A list of observations is the batch it stands for (SB3 fails on lists of images with AttributeError).
+    np.testing.assert_array_equal(model.predict([obs, obs], deterministic=True)[0], np.stack([actions, actions]))
+    np.testing.assert_array_equal(model.predict(obs.tolist(), deterministic=True)[0], actions)
+    with pytest.raises(ValueError, match=r"must be an image of integers in \[0, 255\] .*\(uint8\), got float32 values in \[0"):
+        model.predict(obs.astype(np.float32) / 255)  # already scaled: the policy would divide by 255 again
+    with pytest.raises(ValueError, match=r"got int64 values in \[256, "):
+        model.predict(obs.astype(np.int64) + 256)
+    with pytest.raises(ValueError, match=r"one image of shape \(9, 24, 24\) or a batch \(n_envs, 9, 24, 24\), got .*\(3,\)"):
+        model.predict([1, 2, 3])
+    with pytest.raises(ValueError, match="must be one array of numbers; this list cannot be made into one"):
+        model.predict([obs, obs[:3]])
+    with pytest.raises(TypeError, match="observation must be a numpy array of numbers as the env returns it, got str"):
+        model.predict("obs")
+    with pytest.raises(ValueError, match="You are probably mixing Gym API with SB3 VecEnv API"):
+        model.predict((obs, {}))  # SB3's own message for `env.reset()`'s (obs, info)
+
+
+def test_predict_checks_dict_observations():
+    from dbc_fakes import TinyDictEnv
+
+    model = DBCSAC("MultiInputPolicy", TinyDictEnv(), **tiny_dbc_kwargs())
+    obs = model.observation_space.sample()
+    model.predict(obs)
+    with pytest.raises(ValueError, match=r"observation\['pixels'\] must be an image of integers .*got float64"):
+        model.predict({**obs, "pixels": obs["pixels"] / 255.0})
+    with pytest.raises(ValueError, match=r"observation lacks the keys \['state'\]"):
+        model.predict({"pixels": obs["pixels"]})
+    with pytest.raises(ValueError, match=r"Unknown keys of observation \['pixel'\] \(did you mean 'pixels'\?\)"):
+        model.predict({**obs, "pixel": obs["pixels"]})
+    with pytest.raises(TypeError, match=r"must be a dict of numpy arrays with the keys \['pixels', 'state'\]"):
+        model.predict(obs["pixels"])

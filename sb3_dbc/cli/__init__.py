@@ -11,9 +11,11 @@
 
 ``train`` and ``enjoy`` hand their flags to rl_zoo3 2.9 unchanged (``sb3-dbc train -h`` lists them); before that
 the command checks the algorithm, env id, config file and config entry and stops with a message (exit code 2)
-instead of a traceback. ``train`` does the same for a hyperparameter (config entry, ``-params``) or env keyword
-argument (``env_kwargs``, ``--env-kwargs``) that the model or env refuses while being built, before any training
-step; ``plot`` leaves out, with a warning, run folders without evaluations (a crashed run).
+instead of a traceback. ``train`` does the same for a ``-params`` / ``--env-kwargs`` item that is not
+``name:value`` with a Python value (``render_quality:"'fast'"``), for ``-n`` below 1, and for a hyperparameter
+(config entry, ``-params``) or env keyword argument (``env_kwargs``, ``--env-kwargs``) that the model or env
+refuses while being built, before any training step; a refused run writes nothing. ``plot`` leaves out, with a
+warning, run folders without evaluations (a crashed run).
 Differences from ``python -m rl_zoo3.train`` are listed in the docstring of sb3_dbc.zoo.
 """
 

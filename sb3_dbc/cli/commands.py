@@ -164,6 +164,78 @@ def _rl_zoo3_call(prog: str, argv: Sequence[str], patches: Sequence[tuple[Any, s
             setattr(owner, name, value)
 
 
+#: How ``--env-kwargs``, ``--eval-env-kwargs`` and ``-params`` values are written, for the error messages.
+KEY_VALUE_FORM = (
+    "name:value, the value a Python expression: image_size:32, render_quality:\"'fast'\" (a string in quotes inside "
+    'the shell\'s quotes), task_kwargs:"dict(time_limit=2)"'
+)
+
+
+def _key_value_error(option: str, item: str, error: BaseException | None = None) -> str:
+    """The one-line message for a ``name:value`` item of ``option`` that rl_zoo3 cannot read.
+
+    :param option: the flag as given (``--env-kwargs``, ``-params``, ...)
+    :param item: the item as given
+    :param error: what evaluating its value raised (``None``: the item is not ``name:value`` at all)
+    """
+    key, _, value = item.partition(":")
+    if error is None:
+        name, equals, rest = item.partition("=")
+        hint = f" (did you mean {name}:{rest}?)" if equals and name.isidentifier() else ""
+        return f"{option} {item!r} is not name:value{hint}; accepted: {KEY_VALUE_FORM}"
+    if isinstance(error, NameError) and value.isidentifier():  # an unquoted string
+        return (
+            f"{option} {item!r}: {value} is not a Python value ({error}); a string needs quotes inside the shell's "
+            f"quotes: {key}:\"'{value}'\""
+        )
+    what = f"{type(error).__name__}: {error}"
+    return f"{option} {item!r}: the value {value!r} is not a Python expression ({what}); accepted: {KEY_VALUE_FORM}"
+
+
+def _checked_store_dict(store_dict: type) -> type:
+    """rl_zoo3's ``StoreDict`` argparse action (``name:value`` items, each value evaluated as Python), with a
+    :class:`CLIError` naming the item instead of a ``NameError`` / ``SyntaxError`` traceback.
+
+    :param store_dict: ``rl_zoo3.utils.StoreDict`` (rl_zoo3 is imported only by the commands that use it)
+    """
+
+    class CheckedStoreDict(store_dict):  # type: ignore[misc, valid-type]
+        def __call__(
+            self, parser: argparse.ArgumentParser, namespace: argparse.Namespace, values: Any, option_string: str | None = None
+        ) -> None:
+            option = option_string or self.dest
+            parsed: dict[str, Any] = {}
+            for item in values:
+                key, colon, _ = item.partition(":")
+                if not colon or not key.isidentifier():
+                    raise CLIError(_key_value_error(option, item))
+                try:  # rl_zoo3's own parsing of the one item: the values are what rl_zoo3 would make of them
+                    super().__call__(parser, namespace, [item], option_string)
+                except Exception as error:  # evaluating the user's expression can raise anything
+                    raise CLIError(_key_value_error(option, item, error)) from error
+                parsed.update(getattr(namespace, self.dest))
+            setattr(namespace, self.dest, parsed)
+
+    return CheckedStoreDict
+
+
+def _check_n_timesteps(argv: Sequence[str]) -> None:
+    """:raises CLIError: if ``-n`` / ``--n-timesteps`` is given and is not an integer >= 1 (rl_zoo3 silently runs
+    the config's ``n_timesteps`` for any value <= 0)."""
+    value = _peek(argv, (("-n", "--n-timesteps"), {"dest": "n_timesteps", "default": None})).n_timesteps
+    if value is None:
+        return
+    try:
+        number = int(value)
+    except ValueError:
+        number = None
+    if number is None or number < 1:
+        raise CLIError(
+            f"-n / --n-timesteps must be an integer >= 1 (agent steps; leave it out for the config's n_timesteps), "
+            f"got {value!r}"
+        )
+
+
 def _register() -> None:
     from sb3_dbc.common.extras import install_hint
 
@@ -265,6 +337,7 @@ def train_command(argv: Sequence[str]) -> int:
     """``sb3-dbc train``: validate, then run rl_zoo3's ``train()`` with :class:`~sb3_dbc.zoo.DBCExperimentManager`."""
     _register()
     import rl_zoo3.train
+    from rl_zoo3.utils import StoreDict
 
     from sb3_dbc.zoo import DBCExperimentManager, SetupError
 
@@ -293,7 +366,9 @@ def train_command(argv: Sequence[str]) -> int:
             check_storage(known.storage)
         except ValueError as error:
             raise CLIError(str(error)) from error
-    with _rl_zoo3_call(f"{PROG} train", argv, [(rl_zoo3.train, "ExperimentManager", manager)]):
+        _check_n_timesteps(argv)
+    patches = [(rl_zoo3.train, "ExperimentManager", manager), (rl_zoo3.train, "StoreDict", _checked_store_dict(StoreDict))]
+    with _rl_zoo3_call(f"{PROG} train", argv, patches):
         try:
             rl_zoo3.train.train()
         except SetupError as error:  # a -params / --env-kwargs value refused before any training step
@@ -326,7 +401,7 @@ def enjoy_command(argv: Sequence[str]) -> int:
     """``sb3-dbc enjoy``: validate, then run rl_zoo3's ``enjoy()`` (trained DBCSAC models load without replay memory)."""
     _register()
     import rl_zoo3.enjoy
-    from rl_zoo3.utils import ALGOS, get_model_path
+    from rl_zoo3.utils import ALGOS, StoreDict, get_model_path
 
     argv = list(argv)
     algo = DEFAULT_ALGO
@@ -374,7 +449,7 @@ def enjoy_command(argv: Sequence[str]) -> int:
     if isinstance(saved, type) and issubclass(saved, ObjectiveSAC):
         ALGOS[algo] = _LoadWithoutReplayMemory(saved)  # type: ignore[assignment]
     try:
-        with _rl_zoo3_call(f"{PROG} enjoy", argv):
+        with _rl_zoo3_call(f"{PROG} enjoy", argv, [(rl_zoo3.enjoy, "StoreDict", _checked_store_dict(StoreDict))]):
             rl_zoo3.enjoy.enjoy()
     finally:
         if saved is not None:

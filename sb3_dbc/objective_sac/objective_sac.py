@@ -667,7 +667,22 @@ class ObjectiveSAC(SAC):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> SelfObjectiveSAC:
-        """SB3's ``learn``; the tensorboard run is named after the class unless ``tb_log_name`` is given."""
+        """SB3's ``learn``; the tensorboard run is named after the class unless ``tb_log_name`` is given.
+
+        :param total_timesteps: agent steps to train for (added to ``num_timesteps`` when ``reset_num_timesteps`` is
+            ``False``); an integer >= 0 (a float with an integer value, ``1e5``, is taken as that integer)
+        :param callback: SB3 callback(s) called at every step
+        :param log_interval: episodes between log lines
+        :param tb_log_name: the tensorboard run's name (``None``: the class name)
+        :param reset_num_timesteps: start the step counter (and the tensorboard run) anew
+        :param progress_bar: show a progress bar
+        :return: the trained model
+        :raises ValueError: ``total_timesteps`` is not an integer >= 0 (SB3 itself silently does nothing for a
+            negative one and fails inside its loop for a string)
+        """
+        if isinstance(total_timesteps, float) and total_timesteps.is_integer():
+            total_timesteps = int(total_timesteps)  # learn(1e5), as SB3 accepts it
+        total_timesteps = check_int("total_timesteps", total_timesteps, minimum=0, why=" (agent steps to train for)")
         if self._optimizers_fresh:
             warnings.warn(
                 f"This {type(self).__name__} was loaded from a zip saved with include_optimizers=False: training "
