@@ -159,7 +159,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--isa", default=None, help="also profile under ONEDNN_MAX_CPU_ISA=ISA (a fresh process)")
     parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # the child's output
-    parser.add_argument("--quick", action="store_true", help="smoke run: 48 px (SB3 NatureCNN needs 36), batch 16, hidden 64, one step")
+    parser.add_argument("--quick", action="store_true", help="smoke run: 48 px, batch 16, hidden 64, one step")
     args = parser.parse_args()
     if args.quick:
         args.image_size, args.batch_size, args.hidden, args.transitions, args.warmup, args.steps = 48, 16, 64, 40, 1, 1

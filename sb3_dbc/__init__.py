@@ -27,6 +27,7 @@ from sb3_dbc.common.torch_layers import DBCEncoder  # noqa: E402
 from sb3_dbc.dbc import DBCSAC  # noqa: E402
 from sb3_dbc.envs import make_dmc_env, make_highway_env, split_video_files  # noqa: E402  (also registers the sb3_dbc/... env ids)
 from sb3_dbc.objective_sac import ObjectiveSAC  # noqa: E402
+from sb3_dbc.sharing import export_policy, inspect_zip, load_policy  # noqa: E402
 from sb3_dbc.version import __version__  # noqa: E402
 
 __all__ = [
@@ -44,9 +45,12 @@ __all__ = [
     "__version__",
     "distractor_gallery",
     "evaluate_zero_shot",
+    "export_policy",
     "freeze_encoder",
+    "inspect_zip",
     "invariance_score",
     "latent_tsne",
+    "load_policy",
     "make_dmc_env",
     "make_highway_env",
     "resume",

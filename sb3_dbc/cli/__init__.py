@@ -5,6 +5,8 @@
     sb3-dbc train --algo dbcsac --env sb3_dbc/cheetah-run-v0 -conf zoo_configs/dbcsac.yml [rl_zoo3 train flags]
     sb3-dbc train ... -optimize --n-trials 20 --storage optuna.log --study-name cheetah   # hyperparameter search
     sb3-dbc enjoy --algo dbcsac --env sb3_dbc/cheetah-run-v0 -f logs --no-render [rl_zoo3 enjoy flags]
+    sb3-dbc export logs/dbcsac/sb3_dbc-cheetah-run-v0_1 cheetah-dbc   # weights + JSON + model card, to share
+    sb3-dbc enjoy --exported cheetah-dbc --n-episodes 10   # evaluate an exported folder (no pickle read)
     sb3-dbc plot -f logs --algos dbcsac sac --env sb3_dbc/cheetah-run-v0 --output curves.png --csv final.csv
     sb3-dbc envs                                       # list the registered sb3_dbc/* ids
     sb3-dbc demo --output demo_output                  # what `make demo` runs
@@ -24,7 +26,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from sb3_dbc.cli.commands import PROG, CLIError, enjoy_command, envs_command, plot_command, train_command
+from sb3_dbc.cli.commands import PROG, CLIError, enjoy_command, envs_command, export_command, plot_command, train_command
 from sb3_dbc.cli.demo import demo_command
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -38,6 +40,7 @@ COMMANDS: dict[str, Callable[[Sequence[str]], int]] = {
     "plot": plot_command,
     "envs": envs_command,
     "demo": demo_command,
+    "export": export_command,
 }
 
 

@@ -1,5 +1,5 @@
-"""The ``sb3-dbc`` commands that go through rl_zoo3 (``train``, ``enjoy``), ``plot`` and ``envs``, and what they share
-(the program name, the error type of bad input, the shipped configs)."""
+"""The ``sb3-dbc`` commands that go through rl_zoo3 (``train``, ``enjoy``), ``plot``, ``envs`` and ``export`` (with
+``enjoy --exported``), and what they share (the program name, the error type of bad input, the shipped configs)."""
 
 from __future__ import annotations
 
@@ -398,7 +398,10 @@ def _display_available() -> bool:
 
 
 def enjoy_command(argv: Sequence[str]) -> int:
-    """``sb3-dbc enjoy``: validate, then run rl_zoo3's ``enjoy()`` (trained DBCSAC models load without replay memory)."""
+    """``sb3-dbc enjoy``: validate, then run rl_zoo3's ``enjoy()`` (trained DBCSAC models load without replay memory);
+    with ``--exported FOLDER``, evaluate an exported folder instead (:func:`enjoy_exported`)."""
+    if any(arg == "--exported" or arg.startswith("--exported=") for arg in argv):
+        return enjoy_exported(argv)
     _register()
     import rl_zoo3.enjoy
     from rl_zoo3.utils import ALGOS, StoreDict, get_model_path
@@ -454,6 +457,121 @@ def enjoy_command(argv: Sequence[str]) -> int:
     finally:
         if saved is not None:
             ALGOS[algo] = saved
+    return 0
+
+
+def _literal_kwargs(option: str, items: Sequence[str] | None) -> dict[str, Any] | None:
+    """``name:value`` items whose values are Python literals (``image_size:64``, ``distractor:'video'``) as a dict."""
+    import ast
+
+    if items is None:
+        return None
+    parsed: dict[str, Any] = {}
+    for item in items:
+        key, colon, value = item.partition(":")
+        if not colon or not key.isidentifier():
+            raise CLIError(
+                f"{option} {item!r} is not name:value; accepted: name:value with a Python literal value (image_size:64)"
+            )
+        try:
+            parsed[key] = ast.literal_eval(value)
+        except (ValueError, SyntaxError) as error:
+            raise CLIError(
+                f"{option} {item!r}: {value!r} is not a Python literal ({type(error).__name__}); a string needs quotes "
+                f"inside the shell's quotes: {key}:\"'{value}'\""
+            ) from error
+    return parsed
+
+
+def export_command(argv: Sequence[str]) -> int:
+    """``sb3-dbc export RUN_OR_ZIP FOLDER``: write a trained model as an exported folder (weights, JSON, model card),
+    the format to share (:func:`sb3_dbc.sharing.export_run`)."""
+    parser = argparse.ArgumentParser(
+        prog=f"{PROG} export",
+        description="Export a model you trained as a folder others can load without running code from it: "
+        "model.safetensors, config.json and a README.md model card. Reading the run's zip and vecnormalize.pkl "
+        "unpickles them: export your own runs only.",
+    )
+    parser.add_argument("source", metavar="RUN_OR_ZIP", help="an rl_zoo3 run folder (logs/<algo>/<env>_<id>) or a model zip")
+    parser.add_argument("folder", metavar="FOLDER", help="the new folder (must not exist, or be empty)")
+    parser.add_argument("--algo", default=None, help="the method, if the zip does not say (dbcsac, encodersac, ...)")
+    parser.add_argument("--load-best", action="store_true", help="export the run's best_model.zip, not its final model")
+    parser.add_argument("--env", default=None, help="the env id it was trained on (default: the run's)")
+    parser.add_argument("--env-kwargs", nargs="+", default=None, help="name:value env kwargs (default: the run's)")
+    parser.add_argument("--vecnormalize", default=None, help="a vecnormalize.pkl (default: the run's, if any)")
+    parser.add_argument("--no-objective", action="store_true", help="leave out the objective's networks")
+    parser.add_argument("--mean-return", type=float, default=None, help="evaluation return (default: the run's last)")
+    parser.add_argument("--std-return", type=float, default=None, help="its standard deviation")
+    parser.add_argument("--n-eval-episodes", type=int, default=None, help="its number of episodes")
+    parser.add_argument("--invariance", type=float, default=None, help="invariance score, for the model card")
+    parser.add_argument("--gym-packages", nargs="+", default=[], help="modules to import that register the env id")
+    args = parser.parse_args(list(argv))
+    _import_gym_packages(args.gym_packages)
+    _register_env_ids_quietly()  # the distractor settings of an sb3_dbc id come from its registration
+    from sb3_dbc.sharing import export_run
+
+    try:
+        folder = export_run(
+            args.source,
+            args.folder,
+            algo=args.algo,
+            load_best=args.load_best,
+            env_id=args.env,
+            env_kwargs=_literal_kwargs("--env-kwargs", args.env_kwargs),
+            vec_normalize_path=args.vecnormalize,
+            include_objective=not args.no_objective,
+            mean_return=args.mean_return,
+            std_return=args.std_return,
+            n_eval_episodes=args.n_eval_episodes,
+            invariance=args.invariance,
+        )
+    except (ValueError, FileNotFoundError) as error:
+        raise CLIError(str(error)) from error
+    print(f"Exported {args.source} to {folder}: model.safetensors, config.json, README.md")
+    return 0
+
+
+def enjoy_exported(argv: Sequence[str]) -> int:
+    """``sb3-dbc enjoy --exported FOLDER``: run an exported policy for some episodes and print its returns, with no
+    pickle read (:func:`sb3_dbc.sharing.evaluate_exported`); rl_zoo3's other enjoy flags do not apply."""
+    parser = argparse.ArgumentParser(
+        prog=f"{PROG} enjoy",
+        description="Evaluate a folder written by `sb3-dbc export` / sb3_dbc.export_policy (no rendering).",
+    )
+    parser.add_argument("--exported", required=True, metavar="FOLDER", help="the exported folder")
+    parser.add_argument("--env", default=None, help="env id (default: the folder's)")
+    parser.add_argument("--env-kwargs", nargs="+", default=None, help="name:value env kwargs over the folder's")
+    parser.add_argument("--n-episodes", type=int, default=5, help="episodes to run (default 5)")
+    parser.add_argument("--seed", type=int, default=0, help="env seed (default 0)")
+    parser.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean action")
+    parser.add_argument("--device", default="cpu", help="cpu (default), cuda or auto")
+    parser.add_argument("--gym-packages", nargs="+", default=[], help="modules to import that register the env id")
+    args = parser.parse_args(list(argv))
+    _import_gym_packages(args.gym_packages)
+    _register_env_ids_quietly()
+    from sb3_dbc.sharing import evaluate_exported, read_config
+
+    env_kwargs = _literal_kwargs("--env-kwargs", args.env_kwargs)
+    try:
+        env = None
+        if args.env is not None:
+            check_env_id(args.env)
+            import gymnasium as gym
+
+            env = gym.make(args.env, **(env_kwargs or {}))
+            env_kwargs = None
+        result = evaluate_exported(
+            args.exported, env, args.n_episodes, not args.stochastic, args.seed, env_kwargs, args.device
+        )
+        env_id = args.env or read_config(args.exported)["env"]["id"]
+    except (ValueError, FileNotFoundError) as error:
+        raise CLIError(str(error)) from error
+    for i, (episode_return, length) in enumerate(zip(result["returns"], result["lengths"], strict=True)):
+        print(f"Episode {i + 1}: return {episode_return:.4g}, length {length}")
+    print(
+        f"{args.exported} on {env_id}: mean return {result['mean_return']:.4g} +- {result['std_return']:.4g} (std) "
+        f"over {args.n_episodes} episodes ({'stochastic' if args.stochastic else 'deterministic'} actions)"
+    )
     return 0
 
 

@@ -29,6 +29,7 @@ from sb3_dbc.buffers import DictFrameStackReplayBuffer, FrameStackReplayBuffer, 
 from sb3_dbc.common.augmentation import augment, check_augmentation
 from sb3_dbc.common.checks import check_bool, check_int
 from sb3_dbc.common.extras import require_tensorboard
+from sb3_dbc.common.freezing import freeze_encoder
 from sb3_dbc.common.precision import autocast, check_precision, uses_bf16
 from sb3_dbc.objective_sac.arguments import OBJECTIVES, check_arguments, choose_objective, refuse_unknown_arguments
 from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy, MultiInputPolicy
@@ -763,10 +764,29 @@ class ObjectiveSAC(SAC):
             model._optimizers_saved = True  # its next save writes the (fresh) optimizer states
             model._optimizers_fresh = True
         if model.encoder_frozen:
-            from sb3_dbc.analysis.transfer import freeze_encoder  # noqa: PLC0415  (transfer imports the algorithms)
-
             freeze_encoder(model)
         return model
+
+    @classmethod
+    def from_exported(
+        cls: type[SelfObjectiveSAC],
+        folder: str | pathlib.Path,
+        env: GymEnv,
+        replay_buffer: ReplayBuffer | None = None,
+        **kwargs: Any,
+    ) -> SelfObjectiveSAC:
+        """Continue training a folder written by :func:`sb3_dbc.export_policy` (no pickle is read): fresh optimizers,
+        and an empty replay buffer or ``replay_buffer``; see :func:`sb3_dbc.sharing.model_from_exported`.
+
+        :param folder: the exported folder
+        :param env: the environment to train on
+        :param replay_buffer: transitions to start from (``None``: an empty buffer)
+        :param kwargs: ``extra_classes`` and constructor arguments that replace the exported ones
+        :return: the model
+        """
+        from sb3_dbc.sharing.loading import model_from_exported  # noqa: PLC0415  (sharing imports the algorithms)
+
+        return model_from_exported(cls, folder, env, replay_buffer, **kwargs)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_lr_schedules", "_built_lr_schedule", "_input_dtype"]

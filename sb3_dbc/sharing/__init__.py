@@ -1,0 +1,33 @@
+"""Sharing a trained agent without running anyone's code.
+
+A model zip (``model.save()``) and a ``.pkl`` file (a replay buffer, ``VecNormalize`` statistics) are pickles:
+loading one runs whatever code its author put in it. An exported folder is weights and plain JSON:
+
+- :func:`export_policy` (a model) and :func:`export_run` (a run folder or zip, ``sb3-dbc export``) write
+  ``model.safetensors``, ``config.json`` and a ``README.md`` model card;
+- :func:`load_policy` rebuilds the policy (no pickle, no import of a module the folder names: its classes come from
+  an allow-list), ``<Method>.from_exported(folder, env)`` continues training, :func:`evaluate_exported` runs it
+  (``sb3-dbc enjoy --exported``);
+- :func:`inspect_zip` lists what a zip or ``.pkl`` would import, without unpickling it.
+"""
+
+from sb3_dbc.sharing.config import ExportError, allowed_classes, read_config
+from sb3_dbc.sharing.export import export_policy, export_run, model_card
+from sb3_dbc.sharing.inspection import PickleImport, ZipInspection, inspect_zip
+from sb3_dbc.sharing.loading import evaluate_exported, exported_vec_normalize, load_policy, model_from_exported
+
+__all__ = [
+    "ExportError",
+    "PickleImport",
+    "ZipInspection",
+    "allowed_classes",
+    "evaluate_exported",
+    "export_policy",
+    "export_run",
+    "exported_vec_normalize",
+    "inspect_zip",
+    "load_policy",
+    "model_card",
+    "model_from_exported",
+    "read_config",
+]

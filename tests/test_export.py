@@ -1,0 +1,602 @@
+"""Exported folders (sb3_dbc.sharing): round trips of every method and policy kind, continued training, the model
+card, the checks that refuse a damaged or hostile folder, inspect_zip on a crafted zip, and the export / enjoy
+commands."""
+
+import base64
+import copy
+import hashlib
+import io
+import json
+import pickle
+import shutil
+import sys
+import warnings
+import zipfile
+
+import cloudpickle
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+import yaml
+from dbc_fakes import TinyDictEnv, TinyImageEnv, TinyStateEnv, single_thread, tiny  # noqa: F401  (a fixture)
+from safetensors.torch import load as safetensors_load
+from safetensors.torch import save as safetensors_save
+from stable_baselines3 import SAC
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from torch import nn
+
+from sb3_dbc import DBCSAC, ObjectiveSAC, export_policy, inspect_zip, load_policy
+from sb3_dbc.baselines import BASELINES, CastroBisimSAC, ContrastiveSAC, DeepMDPSAC, EncoderSAC, ReconstructionSAC
+from sb3_dbc.cli import main
+from sb3_dbc.common.checks import ArgumentTypeError
+from sb3_dbc.common.precision import bf16_supported
+from sb3_dbc.objective_sac import DBCPolicy, MlpPolicy, MultiInputPolicy
+from sb3_dbc.sharing import ExportError, allowed_classes, evaluate_exported, exported_vec_normalize, read_config
+
+pytestmark = pytest.mark.usefixtures("single_thread")
+
+#: Every method, with the arguments that keep it tiny.
+METHODS = [
+    (DBCSAC, {}),
+    (ObjectiveSAC, {"objective": "deepmdp", "objective_kwargs": {"transition_model": "deterministic"}}),
+    (EncoderSAC, {}),
+    (ReconstructionSAC, {}),
+    (ContrastiveSAC, {}),
+    (DeepMDPSAC, {}),
+    (CastroBisimSAC, {"psi_hidden": 16}),
+]
+TEST_ENV_ID = "sb3_dbc_tests/TinyImage-v0"
+if TEST_ENV_ID not in gym.registry:
+    gym.register(TEST_ENV_ID, entry_point=TinyImageEnv, kwargs={"size": 24})
+
+
+def small(**overrides):
+    """tiny() with 60 transitions of replay and 8 random steps: ``learn(12)`` takes 4 gradient steps."""
+    return tiny(**{"buffer_size": 60, "learning_starts": 8, "batch_size": 8, **overrides})
+
+
+def observations(env, n=6, seed=3):
+    """``n`` observations of ``env`` (seeded), stacked (a dict of stacks for a Dict env)."""
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    obs = [env.step(env.action_space.sample())[0] for _ in range(n)]
+    if isinstance(obs[0], dict):
+        return {key: np.stack([o[key] for o in obs]) for key in obs[0]}
+    return np.stack(obs)
+
+
+def snapshot(folder):
+    """Every file under ``folder`` with its bytes: a check that nothing was written."""
+    return {path.relative_to(folder): path.read_bytes() for path in sorted(folder.rglob("*")) if path.is_file()}
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """A trained tiny DBCSAC, its exported folder, and fixed observations."""
+    model = DBCSAC("CnnPolicy", TinyImageEnv(size=24), **small()).learn(12)
+    folder = export_policy(model, tmp_path_factory.mktemp("export") / "dbc", mean_return=1.5, invariance=0.25)
+    return model, folder, observations(TinyImageEnv(size=24))
+
+
+@pytest.fixture
+def copy_of(exported, tmp_path):
+    """A fresh copy of the exported folder, to damage."""
+    return shutil.copytree(exported[1], tmp_path / "copy")
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Round trips
+# ----------------------------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("algo, kwargs", METHODS, ids=[algo.__name__ for algo, _ in METHODS])
+def test_every_method_round_trips_and_resumes_training(algo, kwargs, tmp_path):
+    model = algo("CnnPolicy", TinyImageEnv(size=24), **small(**kwargs)).learn(12)
+    assert model._n_updates > 0
+    obs = observations(TinyImageEnv(size=24))
+    expected = model.predict(obs, deterministic=True)[0]
+    folder = export_policy(model, tmp_path / "out")
+    assert sorted(path.name for path in folder.iterdir()) == ["README.md", "config.json", "model.safetensors"]
+
+    policy = load_policy(folder, device="cpu")
+    assert type(policy) is type(model.policy) and not policy.training
+    np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], expected)
+    for name, tensor in model.policy.state_dict().items():  # critics, targets and the objective too
+        assert th.equal(policy.state_dict()[name], tensor), name
+
+    resumed = algo.from_exported(folder, TinyImageEnv(size=24), learning_starts=4, seed=1)
+    assert type(resumed) is algo and resumed.replay_buffer.size() == 0 and resumed._n_updates == 0
+    assert not resumed.actor.optimizer.state and not resumed.critic.optimizer.state  # fresh optimizers
+    np.testing.assert_array_equal(resumed.predict(obs, deterministic=True)[0], expected)
+    assert th.equal(resumed.log_ent_coef, model.log_ent_coef)
+    assert resumed.batch_size == model.batch_size and resumed.gamma == model.gamma and resumed.tau == model.tau
+    before = {name: p.clone() for name, p in resumed.policy.named_parameters()}
+    resumed.learn(8)
+    assert resumed._n_updates == 4
+    assert any(not th.equal(before[name], p) for name, p in resumed.policy.named_parameters())
+
+
+@pytest.mark.parametrize(
+    "policy, make_env",
+    [("MultiInputPolicy", lambda: TinyDictEnv(size=24)), ("MlpPolicy", TinyStateEnv)],
+    ids=["dict", "vector"],
+)
+def test_dict_and_vector_policies_round_trip(policy, make_env, tmp_path):
+    model = DBCSAC(policy, make_env(), **small()).learn(12)
+    obs = observations(make_env())
+    expected = model.predict(obs, deterministic=True)[0]
+    folder = export_policy(model, tmp_path / "out")
+    loaded = load_policy(folder, device="cpu")
+    assert loaded.observation_space == model.policy.observation_space
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], expected)
+    resumed = DBCSAC.from_exported(folder, make_env(), learning_starts=4)
+    np.testing.assert_array_equal(resumed.predict(obs, deterministic=True)[0], expected)
+    resumed.learn(6)
+    assert resumed._n_updates == 2
+
+
+def test_from_exported_with_a_replay_buffer_and_refusals(exported, tmp_path):
+    model, folder, obs = exported
+    buffer = copy.deepcopy(model.replay_buffer)
+    resumed = DBCSAC.from_exported(folder, TinyImageEnv(size=24), replay_buffer=buffer, learning_starts=0)
+    assert resumed.replay_buffer is buffer and buffer.size() == 12
+    resumed.learn(2)
+    assert resumed._n_updates == 2
+
+    other = EncoderSAC("MlpPolicy", TinyStateEnv(), **small())
+    with pytest.raises(ValueError, match=r"^replay_buffer's observation_space is Box\(-inf, inf, \(3,\)"):
+        DBCSAC.from_exported(folder, TinyImageEnv(size=24), replay_buffer=other.replay_buffer)
+    with pytest.raises(ArgumentTypeError, match="replay_buffer must be an SB3 ReplayBuffer or None, got dict"):
+        DBCSAC.from_exported(folder, TinyImageEnv(size=24), replay_buffer={})
+    with pytest.raises(
+        ExportError, match=r"holds a model of DBCSAC \(sb3_dbc.dbc.dbc.DBCSAC\), which EncoderSAC.from_exported"
+    ):
+        EncoderSAC.from_exported(folder, TinyImageEnv(size=24))
+    with pytest.raises(ExportError, match=r"which ObjectiveSAC.from_exported cannot continue: use DBCSAC.from_exported"):
+        ObjectiveSAC.from_exported(folder, TinyImageEnv(size=24))
+    with pytest.raises(
+        ExportError, match=r"^the env's observation space is Box\(0, 255, \(9, 32, 32\), uint8\), the exported"
+    ):
+        DBCSAC.from_exported(folder, TinyImageEnv(size=32))
+
+
+def test_objective_left_out_and_not_exported_hyperparameters(tmp_path):
+    model = DBCSAC("CnnPolicy", TinyImageEnv(size=24), **small(learning_rate=lambda progress: 1e-3 * progress)).learn(12)
+    obs = observations(TinyImageEnv(size=24))
+    folder = export_policy(model, tmp_path / "out", include_objective=False)
+    config = read_config(folder)
+    assert (
+        config["algorithm"]["not_exported"] == ["learning_rate"]
+        and "learning_rate" not in config["algorithm"]["hyperparameters"]
+    )
+    assert not any(name.startswith("aux_objective.") for name in config["weights"]["tensors"])
+    assert "Not exported (no JSON form; give them to `from_exported`): learning_rate" in (folder / "README.md").read_text()
+    np.testing.assert_array_equal(
+        load_policy(folder).predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0]
+    )
+    with pytest.warns(UserWarning) as caught:
+        DBCSAC.from_exported(folder, TinyImageEnv(size=24))
+    messages = [str(w.message) for w in caught]
+    assert any("could not record learning_rate (no plain JSON form)" in m for m in messages)
+    assert any(
+        "exported without the objective's networks: BisimulationObjective trains them from a fresh" in m for m in messages
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # learning_rate given: only the objective warning is left, and it is filtered here
+        warnings.filterwarnings("ignore", message=".*without the objective's networks.*")
+        DBCSAC.from_exported(folder, TinyImageEnv(size=24), learning_rate=3e-4)
+
+
+@pytest.mark.skipif(not bf16_supported("cpu"), reason="this CPU has no native bfloat16 (AMX/AVX512-BF16)")
+def test_bf16_training_exports_float32_weights(tmp_path):
+    model = DBCSAC("CnnPolicy", TinyImageEnv(size=24), **small(precision="bf16")).learn(12)
+    obs = observations(TinyImageEnv(size=24))
+    folder = export_policy(model, tmp_path / "out")
+    policy = load_policy(folder)
+    assert all(p.dtype == th.float32 for p in policy.parameters())
+    np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+    assert read_config(folder)["training"]["precision"] == "bf16"
+
+
+def test_bfloat16_weights_load_in_float32_and_predict_as_the_float32_path(tmp_path):
+    model = DBCSAC("CnnPolicy", TinyImageEnv(size=24), **small()).learn(12)
+    obs = observations(TinyImageEnv(size=24))
+    model.policy.to(th.bfloat16)
+    folder = export_policy(model, tmp_path / "out")
+    assert {entry["dtype"] for entry in read_config(folder)["weights"]["tensors"].values()} == {"float32"}
+    model.policy.float()  # the float32 evaluation path of the bfloat16 weights
+    expected = model.predict(obs, deterministic=True)[0]
+    np.testing.assert_array_equal(load_policy(folder).predict(obs, deterministic=True)[0], expected)
+
+    # A folder whose file stores bfloat16 tensors (its config saying so) loads as float32 too.
+    tensors = {name: t.bfloat16() for name, t in safetensors_load((folder / "model.safetensors").read_bytes()).items()}
+    data = safetensors_save(tensors)
+    (folder / "model.safetensors").write_bytes(data)
+    config = read_config(folder)
+    config["weights"].update(bytes=len(data), sha256=hashlib.sha256(data).hexdigest())
+    for entry in config["weights"]["tensors"].values():
+        entry["dtype"] = "bfloat16"
+    (folder / "config.json").write_text(json.dumps(config))
+    policy = load_policy(folder)
+    assert all(p.dtype == th.float32 for p in policy.parameters())
+    np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], expected)
+
+
+def test_vec_normalize_statistics_travel_with_the_folder(tmp_path):
+    venv = VecNormalize(DummyVecEnv([TinyStateEnv]), norm_reward=True)
+    model = EncoderSAC("MlpPolicy", venv, **small()).learn(12)
+    folder = export_policy(model, tmp_path / "out")
+    norm = read_config(folder)["normalization"]
+    assert norm["norm_obs"] and norm["norm_reward"] and norm["obs_rms"]["shape"] == [3]
+    raw = observations(TinyStateEnv())
+    wrapped = exported_vec_normalize(folder, DummyVecEnv([TinyStateEnv]))
+    np.testing.assert_array_equal(wrapped.normalize_obs(raw), venv.normalize_obs(raw))
+    assert not wrapped.training and not wrapped.norm_reward  # evaluation: raw returns
+    normalized = venv.normalize_obs(raw)
+    np.testing.assert_array_equal(
+        load_policy(folder).predict(normalized, deterministic=True)[0], model.predict(normalized, deterministic=True)[0]
+    )
+    with pytest.raises(ExportError, match="was trained on VecNormalize-normalised observations: wrap the env"):
+        EncoderSAC.from_exported(folder, TinyStateEnv())
+    EncoderSAC.from_exported(folder, exported_vec_normalize(folder, DummyVecEnv([TinyStateEnv]), training=True)).learn(10)
+    result = evaluate_exported(folder, TinyStateEnv(), n_episodes=1)
+    assert result["lengths"] == [25] and np.isfinite(result["mean_return"])
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# The config and the model card
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def test_config_is_plain_json_and_the_card_says_what_was_trained(tmp_path):
+    model = DBCSAC("CnnPolicy", TinyImageEnv(size=24), **small()).learn(12)
+    env_id = "sb3_dbc/cartpole-swingup-ideal_gas-v0"  # a registered distractor id (not made here)
+    folder = export_policy(
+        model,
+        tmp_path / "out",
+        env_id=env_id,
+        env_kwargs={"image_size": 24, "action_repeat": 8},
+        mean_return=12.5,
+        std_return=2.0,
+        n_eval_episodes=4,
+        invariance={"score": 0.3, "axis": "background", "n_states": 64},
+    )
+    text = (folder / "config.json").read_text()
+    config = json.loads(text, parse_constant=lambda name: pytest.fail(f"non-standard JSON constant {name}"))
+    assert config["algorithm"]["class"] == "sb3_dbc.dbc.dbc.DBCSAC"
+    assert config["policy"]["kwargs"]["activation_fn"] == {"__class__": "torch.nn.modules.activation.ReLU"}
+    assert config["observation_space"] == {"type": "Box", "shape": [9, 24, 24], "dtype": "uint8", "low": 0, "high": 255}
+    assert config["env"] == {
+        "id": env_id,
+        "kwargs": {"image_size": 24, "action_repeat": 8},
+        "distractor": {"distractor": "ideal_gas"},
+        "action_repeat": 8,
+    }
+    assert config["training"]["num_timesteps"] == 12 and config["training"]["n_updates"] == 4
+    assert set(config["versions"]) >= {"sb3_dbc", "stable_baselines3", "torch", "safetensors"}
+    assert (
+        config["weights"]["aliases"]["actor.features_extractor.trunk.convs.0.weight"]
+        == "critic.features_extractor.trunk.convs.0.weight"
+    )
+    card = (folder / "README.md").read_text()
+    for expected in (
+        f"# DBCSAC on {env_id}",
+        '| distractor | `{"distractor": "ideal_gas"}` |',
+        "| trained for | 12 agent steps (96 env steps at action repeat 8), 4 gradient updates",
+        "| evaluation return | 12.5 +- 2 (std) over 4 episodes |",
+        "| invariance score | 0.3 (lower: more invariant), {'axis': 'background', 'n_states': 64} |",
+        'policy = sb3_dbc.load_policy("out")',
+        'sb3_dbc.DBCSAC.from_exported("out", env)',
+        "- `actor_betas`: `(0.9, 0.999)`",
+        "a `.pkl` file is a pickle: loading one runs whatever code it holds",
+    ):
+        assert expected in card, expected
+
+
+def test_the_env_id_and_kwargs_come_from_a_gym_made_env(tmp_path):
+    model = EncoderSAC("CnnPolicy", gym.make(TEST_ENV_ID), **small())
+    folder = export_policy(model, tmp_path / "out")
+    assert read_config(folder)["env"] == {"id": TEST_ENV_ID, "kwargs": {"size": 24}, "distractor": {}, "action_repeat": None}
+    result = evaluate_exported(folder, n_episodes=2, seed=5)  # the env made from the folder's id and kwargs
+    assert result["lengths"] == [25, 25] and result == evaluate_exported(folder, n_episodes=2, seed=5)
+    with pytest.raises(ValueError, match="give env or env_kwargs, not both"):
+        evaluate_exported(folder, TinyImageEnv(), env_kwargs={"size": 24})
+    with pytest.raises(ExportError, match=r"the env gives observations Box\(0, 255, \(9, 32, 32\), uint8\)"):
+        evaluate_exported(folder, env_kwargs={"size": 32})
+
+
+def test_export_refuses_bad_input_and_writes_nothing(exported, tmp_path):
+    model, folder, _ = exported
+    with pytest.raises(ArgumentTypeError, match="export_policy needs a model of an sb3-dbc method .*got SAC"):
+        export_policy(SAC("MlpPolicy", TinyStateEnv(), buffer_size=10), tmp_path / "sac")
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "notes.txt").write_text("mine")
+    with pytest.raises(ExportError, match="exists and is not an empty folder: export into a new folder"):
+        export_policy(model, tmp_path / "full")
+    assert [path.name for path in (tmp_path / "full").iterdir()] == ["notes.txt"]
+    with pytest.raises(
+        ExportError, match=r"^env_kwargs\['video_dir'\] is <object object at .*cannot be written as plain JSON"
+    ):
+        export_policy(model, tmp_path / "a", env_kwargs={"video_dir": object()})
+    with pytest.raises(ValueError, match="mean_return must be a finite number, got inf"):
+        export_policy(model, tmp_path / "b", mean_return=float("inf"))
+    with pytest.raises(ValueError, match="std_return and n_eval_episodes describe mean_return: give mean_return too"):
+        export_policy(model, tmp_path / "c", std_return=1.0)
+    with pytest.raises(ExportError, match=r"statistics are for observations of shape \(3,\), the policy reads \(9, 24, 24\)"):
+        export_policy(model, tmp_path / "e", vec_normalize=VecNormalize(DummyVecEnv([TinyStateEnv])))
+    with pytest.raises(ArgumentTypeError, match="include_objective must be True or False, got 'yes'"):
+        export_policy(model, tmp_path / "d", include_objective="yes")
+    assert sorted(path.name for path in tmp_path.iterdir()) == ["full"]
+
+
+class _Swish(nn.SiLU):
+    """An activation of the test's own: a class outside the allow-list."""
+
+
+def test_the_allow_list_holds_every_method_and_policy_and_nothing_else_by_default():
+    classes = set(allowed_classes().values())
+    assert {ObjectiveSAC, DBCSAC, *BASELINES.values(), DBCPolicy, MlpPolicy, MultiInputPolicy} <= classes
+    assert SAC not in classes and _Swish not in classes and _Swish in allowed_classes([_Swish]).values()
+    with pytest.raises(ExportError, match="extra_classes must hold classes, got 'x.Y'"):
+        allowed_classes(["x.Y"])
+
+
+def test_a_class_of_your_own_needs_extra_classes_on_both_sides(tmp_path):
+    model = EncoderSAC("MlpPolicy", TinyStateEnv(), **small(policy_kwargs=dict(net_arch=[16], activation_fn=_Swish)))
+    with pytest.raises(
+        ExportError, match=r"policy_kwargs\['activation_fn'\] is the class test_export._Swish, which an exported"
+    ):
+        export_policy(model, tmp_path / "out")
+    folder = export_policy(model, tmp_path / "out", extra_classes=[_Swish])
+    with pytest.raises(ExportError, match=r"names the class 'test_export._Swish', which is not on the allow-list"):
+        load_policy(folder)
+    assert load_policy(folder, extra_classes=[_Swish]).actor.latent_pi[1].__class__ is _Swish
+
+
+def test_float64_policies_are_refused(tmp_path):
+    model = EncoderSAC("MlpPolicy", TinyStateEnv(), **small())
+    model.policy.double()
+    with pytest.raises(ExportError, match="is float64: an exported policy is float32 .*model.policy.float"):
+        export_policy(model, tmp_path / "out")
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Loading refuses damaged and hostile folders, with one line, writing and importing nothing
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def _edit_config(folder, edit):
+    config = json.loads((folder / "config.json").read_text())
+    edit(config)
+    (folder / "config.json").write_text(json.dumps(config))
+
+
+def _refused(folder, match, tmp_path):
+    before = snapshot(tmp_path)
+    with pytest.raises(ExportError, match=match) as error:
+        load_policy(folder)
+    assert "\n" not in str(error.value)
+    assert snapshot(tmp_path) == before
+
+
+def test_a_class_outside_the_allow_list_is_never_imported(copy_of, tmp_path, monkeypatch):
+    package = tmp_path / "evil_pkg"
+    package.mkdir()
+    marker = tmp_path / "pwned"
+    (package / "__init__.py").write_text(f"open({str(marker)!r}, 'w').write('imported')\nclass Evil: pass\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    _edit_config(copy_of, lambda config: config["policy"].update({"class": "evil_pkg.Evil"}))
+    _refused(copy_of, r"policy\['class'\] names the class 'evil_pkg.Evil', which is not on the allow-list", tmp_path)
+    _edit_config(copy_of, lambda config: config["policy"].update({"class": "sb3_dbc.objective_sac.policies.DBCPolicy"}))
+    _edit_config(copy_of, lambda config: config["policy"]["kwargs"].update({"activation_fn": {"__class__": "os.system"}}))
+    _refused(copy_of, r"policy\['kwargs'\]\['activation_fn'\] names the class 'os.system'", tmp_path)
+    assert not marker.exists() and "evil_pkg" not in sys.modules
+    _edit_config(copy_of, lambda config: config["policy"]["kwargs"].update({"activation_fn": {"__class__": "sb3_dbc.DBCSAC"}}))
+    _refused(copy_of, "names the class 'sb3_dbc.DBCSAC'", tmp_path)  # a name other than the class's own module path
+    relu = {"__class__": "torch.nn.modules.activation.ReLU"}
+    _edit_config(copy_of, lambda config: config["policy"]["kwargs"].update({"activation_fn": relu}))
+    _edit_config(copy_of, lambda config: config["algorithm"].update({"class": "sb3_dbc.objective_sac.policies.DBCPolicy"}))
+    with pytest.raises(ExportError, match=r"algorithm\['class'\] is sb3_dbc.objective_sac.policies.DBCPolicy, which is not a"):
+        DBCSAC.from_exported(copy_of, TinyImageEnv(size=24))
+
+
+def test_tensors_that_do_not_match_the_config_are_refused(copy_of, tmp_path):
+    name = "critic.qf0.0.weight"
+
+    def wrong_shape(config):
+        config["weights"]["tensors"][name]["shape"] = [1, 2]
+
+    _edit_config(copy_of, wrong_shape)
+    _refused(copy_of, rf"model.safetensors holds {name} as float32 \[32, 10\], config.json says float32 \[1, 2\]", tmp_path)
+
+    def other_policy(config):
+        config["weights"]["tensors"][name]["shape"] = [32, 10]
+        config["policy"]["kwargs"]["net_arch"] = [16, 16]
+
+    _edit_config(copy_of, other_policy)
+    _refused(
+        copy_of,
+        r"holds actor.latent_pi.0.bias as float32 \[32\], the DBCPolicy that config.json describes needs float32 \[16\]",
+        tmp_path,
+    )
+
+    def dropped(config):
+        config["policy"]["kwargs"]["net_arch"] = [32, 32]
+        config["policy"]["kwargs"]["n_critics"] = 3
+
+    _edit_config(copy_of, dropped)
+    _refused(
+        copy_of, r"model.safetensors lacks \d+ tensors of the DBCPolicy that config.json describes \(e.g. critic.qf2", tmp_path
+    )
+
+
+def test_truncated_tampered_and_incomplete_folders_are_refused(copy_of, tmp_path):
+    weights = copy_of / "model.safetensors"
+    data = weights.read_bytes()
+    weights.write_bytes(data[: len(data) // 2])
+    _refused(copy_of, rf"has {len(data) // 2} bytes, config.json says {len(data)}: the file is truncated", tmp_path)
+    tampered = bytearray(data)
+    tampered[-5] ^= 0xFF
+    weights.write_bytes(bytes(tampered))
+    _refused(copy_of, "model.safetensors does not match the sha256 in config.json: the file was changed or damaged", tmp_path)
+    weights.unlink()
+    _refused(copy_of, "has no model.safetensors: the folder is incomplete", tmp_path)
+    weights.write_bytes(data)
+    config = (copy_of / "config.json").read_bytes()
+    (copy_of / "config.json").write_bytes(config[: len(config) // 3])
+    _refused(copy_of, r"config.json is truncated or corrupt: not valid JSON", tmp_path)
+    (copy_of / "config.json").unlink()
+    _refused(copy_of, "has no config.json: it is not a folder written by sb3_dbc.export_policy", tmp_path)
+    _refused(tmp_path / "nowhere", "is not a folder written by sb3_dbc.export_policy", tmp_path)
+    (copy_of / "config.json").write_text(json.dumps({"format": "sb3-dbc-exported-policy", "format_version": 99}))
+    _refused(copy_of, "has format_version 99; this sb3-dbc reads version 1", tmp_path)
+
+
+def test_loading_unpickles_nothing_and_imports_nothing_new(exported, monkeypatch):
+    _, folder, obs = exported
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("load_policy unpickled something")
+
+    for owner, name in ((pickle, "load"), (pickle, "loads"), (pickle, "Unpickler"), (cloudpickle, "loads"), (th, "load")):
+        monkeypatch.setattr(owner, name, refuse)
+    before = set(sys.modules)
+    policy = load_policy(folder, device="cpu")
+    assert set(sys.modules) == before
+    policy.predict(obs, deterministic=True)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# inspect_zip
+# ----------------------------------------------------------------------------------------------------------------
+
+
+class _WritesAFile:
+    """Unpickled, this runs ``exec`` of code that writes a file: what a hostile zip can do."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        import builtins
+
+        return builtins.exec, (f"open({str(self.path)!r}, 'w').write('pwned')",)
+
+
+@pytest.mark.parametrize("protocol", [2, 5])  # GLOBAL and STACK_GLOBAL opcodes
+def test_inspect_zip_reports_a_crafted_zip_and_runs_nothing(exported, tmp_path, protocol):
+    model, _, _ = exported
+    model.save(tmp_path / "model.zip")
+    usual = inspect_zip(tmp_path / "model.zip")
+    assert not usual.unusual and not usual.errors
+    assert {"data['policy_class']", "policy.pth/data.pkl"} <= {item.entry for item in usual.imports}
+    assert any(item.qualified_name == "sb3_dbc.objective_sac.policies.DBCPolicy" for item in usual.imports)
+    assert "Only the imports SB3 and sb3-dbc zips hold" in str(usual)
+
+    marker = tmp_path / "pwned"
+    payload = base64.b64encode(pickle.dumps(_WritesAFile(marker), protocol=protocol)).decode()
+    crafted = tmp_path / "crafted.zip"
+    with zipfile.ZipFile(tmp_path / "model.zip") as source, zipfile.ZipFile(crafted, "w") as target:
+        for member in source.namelist():
+            content = source.read(member)
+            if member == "data":
+                data = json.loads(content)
+                data["lr_schedule"] = {":type:": "<class 'function'>", ":serialized:": payload}
+                content = json.dumps(data).encode()
+            target.writestr(member, content)
+    report = inspect_zip(crafted)
+    assert [item.qualified_name for item in report.unusual] == ["builtins.exec"]
+    assert report.unusual[0].entry == "data['lr_schedule']" and report.unusual[0].loader.startswith("cloudpickle")
+    assert "data['lr_schedule'] [cloudpickle (SB3's load)]: builtins.exec   <- UNUSUAL" in str(report)
+    assert "loading this file may run code (builtins.exec)" in str(report)
+    assert not marker.exists()
+    # What DBCSAC.load would have done with that entry (SB3 cloudpickle.loads every serialized entry):
+    cloudpickle.loads(base64.b64decode(payload))
+    assert marker.read_text() == "pwned"
+
+
+def test_inspect_zip_reads_pkl_files_and_refuses_other_files(exported, tmp_path):
+    model, _, _ = exported
+    model.save_replay_buffer(tmp_path / "buffer.pkl")
+    report = inspect_zip(tmp_path / "buffer.pkl")
+    assert any(item.qualified_name == "stable_baselines3.common.buffers.ReplayBuffer" for item in report.imports)
+    assert {item.loader for item in report.imports} == {"pickle"}
+    (tmp_path / "notes.txt").write_text("not a pickle")
+    with pytest.raises(ExportError, match="notes.txt' is neither a zip nor a pickle"):
+        inspect_zip(tmp_path / "notes.txt")
+    with pytest.raises(ExportError, match="is not a file"):
+        inspect_zip(tmp_path / "missing.zip")
+    broken = io.BytesIO()
+    with zipfile.ZipFile(broken, "w") as archive:
+        archive.writestr("data", json.dumps({"x": {":serialized:": base64.b64encode(b"\x80\x05K").decode()}}))
+    (tmp_path / "broken.zip").write_bytes(broken.getvalue())
+    assert inspect_zip(tmp_path / "broken.zip").errors[0].startswith("data['x']: not a complete pickle")
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# sb3-dbc export and enjoy --exported
+# ----------------------------------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def run_folder(exported, tmp_path):
+    """An rl_zoo3 run folder of the exported fixture's model on TEST_ENV_ID."""
+    model, _, _ = exported
+    name = TEST_ENV_ID.replace("/", "-")
+    run = tmp_path / "logs" / "dbcsac" / f"{name}_1"
+    (run / name).mkdir(parents=True)
+    model.save(run / f"{name}.zip")
+    (run / name / "args.yml").write_text(yaml.safe_dump({"algo": "dbcsac", "env": TEST_ENV_ID, "seed": 0}))
+    (run / name / "config.yml").write_text(yaml.safe_dump({"env_kwargs": {"size": 24}}))
+    np.savez(run / "evaluations.npz", timesteps=[6, 12], results=[[1.0, 2.0], [3.0, 5.0]], ep_lengths=[[25, 25]] * 2)
+    return run
+
+
+def test_export_and_enjoy_commands(run_folder, tmp_path, capsys):
+    name = TEST_ENV_ID.replace("/", "-")
+    VecNormalize(DummyVecEnv([TinyImageEnv]), norm_obs=False).save(run_folder / name / "vecnormalize.pkl")
+    out = tmp_path / "shared"
+    assert main(["export", str(run_folder), str(out)]) == 0
+    assert f"to {out}: model.safetensors, config.json, README.md" in capsys.readouterr().out
+    config = read_config(out)
+    assert not config["normalization"]["norm_obs"] and config["normalization"]["norm_reward"]
+    assert config["env"]["id"] == TEST_ENV_ID and config["env"]["kwargs"] == {"size": 24}
+    assert config["evaluation"] == {"mean_return": 4.0, "std_return": 1.0, "n_episodes": 2}
+    assert config["algorithm"]["hyperparameters"]["buffer_size"] == 60  # the saved value, not the load's 1
+
+    assert main(["enjoy", "--exported", str(out), "--n-episodes", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("length 25") == 2
+    assert f"{out} on {TEST_ENV_ID}: mean return" in printed and "over 2 episodes (deterministic actions)" in printed
+
+    zip_out = tmp_path / "from_zip"
+    zip_path = run_folder / f"{TEST_ENV_ID.replace('/', '-')}.zip"
+    assert (
+        main(["export", str(zip_path), str(zip_out), "--env", TEST_ENV_ID, "--env-kwargs", "size:24", "--no-objective"]) == 0
+    )
+    assert not read_config(zip_out)["weights"]["objective_included"]
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["export", "{tmp}/nowhere", "{tmp}/out"], "is neither an rl_zoo3 run folder nor a model zip"),
+        (["export", "{run}", "{run}"], "exists and is not an empty folder"),
+        (["export", "{run}", "{tmp}/out", "--load-best"], "has no best_model.zip"),
+        (["export", "{run}", "{tmp}/out", "--env-kwargs", "size=24"], "--env-kwargs 'size=24' is not name:value"),
+        (["export", "{run}", "{tmp}/out", "--env-kwargs", "video:clips"], "'clips' is not a Python literal"),
+        (["export", "{run}", "{tmp}/out", "--vecnormalize", "{tmp}/none.pkl"], "cannot read the VecNormalize statistics"),
+        (["enjoy", "--exported", "{tmp}/nowhere"], "is not a folder written by sb3_dbc.export_policy"),
+        (
+            ["enjoy", "--exported", "{run}", "--env", "sb3_dbc/no-such-v0"],
+            "environment id 'sb3_dbc/no-such-v0' is not registered",
+        ),
+    ],
+)
+def test_commands_refuse_bad_input_with_one_line(run_folder, tmp_path, capsys, args, expected):
+    args = [arg.format(tmp=tmp_path, run=run_folder) for arg in args]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err and err.startswith(f"sb3-dbc {args[0]}: error: ")
+    assert not (tmp_path / "out").exists()
