@@ -152,7 +152,10 @@ def test_predict_checks_the_observation():
     obs = model.observation_space.sample()
     actions, _ = model.predict(obs, deterministic=True)
     # A list of observations is the batch it stands for (SB3 fails on lists of images with AttributeError).
-    np.testing.assert_array_equal(model.predict([obs, obs], deterministic=True)[0], np.stack([actions, actions]))
+    # A batch of two may take other kernels than a batch of one (CPU-dependent rounding): equal to float32 precision.
+    np.testing.assert_allclose(
+        model.predict([obs, obs], deterministic=True)[0], np.stack([actions, actions]), rtol=1e-5, atol=1e-6
+    )
     np.testing.assert_array_equal(model.predict(obs.tolist(), deterministic=True)[0], actions)
     with pytest.raises(ValueError, match=r"must be an image of integers in \[0, 255\] .*\(uint8\), got float32 values in \[0"):
         model.predict(obs.astype(np.float32) / 255)  # already scaled: the policy would divide by 255 again
