@@ -142,3 +142,30 @@ def test_state_vectors_train_exactly_as_in_float32():
 
 def test_module_lists_precisions():
     assert precision.PRECISIONS == ("float32", "bf16", "auto")
+
+
+@pytest.mark.parametrize("update_order", ["fused", "sequential"])
+def test_float64_gradient_step(update_order):
+    # A model converted with .double() (as when checking an update against a reference in double precision) steps
+    # in float64 throughout: the latent heads must not take float64 trunk features for bfloat16 ones.
+    model = DBCSAC("CnnPolicy", image_env(), **tiny(update_order=update_order, learning_starts=32))
+    model.learn(32)
+    model.policy.double()
+    model._input_dtype = th.float64  # the float type of the preprocessed images, as train() sets bfloat16 for bf16
+    data = model.replay_buffer.sample(16)
+    floats = {key: v for key, v in data._asdict().items() if isinstance(v, th.Tensor) and v.is_floating_point()}
+    data = data._replace(**{key: value.double() for key, value in floats.items()})
+    # With _input_dtype not float32 the trunk runs under bfloat16 autocast, which leaves float64 tensors alone.
+    assert model._trunk(model.policy.encoder, model.policy.preprocess(data.observations, th.float64)).dtype == th.float64
+    before = snapshot(model.policy)
+    metrics = model._gradient_step(data)
+    losses = {key: value for key, value in metrics.items() if key.endswith("_loss")}
+    assert {"bisim_loss", "transition_loss", "reward_loss", "critic_loss", "actor_loss"} <= set(losses)
+    assert all(value.dtype == th.float64 and th.isfinite(value) for value in losses.values()), losses
+    for name, p in model.policy.named_parameters():
+        assert p.dtype == th.float64 and th.isfinite(p).all(), name
+    changed = {name.split(".")[0] for name, p in model.policy.named_parameters() if not th.equal(before[name], p)}
+    assert {"critic", "actor", "aux_objective"} <= changed, changed
+    for optimizer in (model.actor.optimizer, model.critic.optimizer, model.policy.encoder_optimizer):
+        for state in optimizer.state.values():
+            assert all(v.dtype == th.float64 for v in state.values() if isinstance(v, th.Tensor) and v.ndim > 0)

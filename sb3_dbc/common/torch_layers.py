@@ -92,7 +92,8 @@ class LatentHead(nn.Sequential):
         super().__init__(*layers)
 
     def forward(self, x: th.Tensor) -> th.Tensor:
-        if x.dtype == th.float32:
+        if x.dtype != th.bfloat16:
+            # float32, or float64 for a model converted with .double(): every layer in the input's own type.
             return super().forward(x)
         # bfloat16 trunk features (precision="bf16"): the wide Linear in bfloat16, the normalisation in float32.
         with th.autocast(device_type=x.device.type, dtype=x.dtype):
