@@ -33,6 +33,7 @@ from typing import Any
 
 import sb3_dbc
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
+from sb3_dbc.envs import distractors
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
 from sb3_dbc.experiments.sweep import (
     METHOD_CLASSES,
@@ -46,8 +47,8 @@ from sb3_dbc.experiments.sweep import (
 #: Default output folder, found from this file so that the script runs from any working directory.
 OUTPUT = Path(__file__).resolve().parent / "output" / "invariance"
 
-TRAIN_PHOTOS = list(DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2])
-HELD_OUT_PHOTOS = list(DEFAULT_PHOTOS[len(DEFAULT_PHOTOS) // 2 :])
+# The package's split of the default photographs, as lists (the run specs store them as JSON lists).
+TRAIN_PHOTOS, HELD_OUT_PHOTOS = list(distractors.TRAIN_PHOTOS), list(distractors.HELD_OUT_PHOTOS)
 DOMAIN, TASK, ACTION_REPEAT = "cheetah", "run", 4
 N_STATES, N_BACKGROUNDS = 64, 6
 #: The scored states come from a random-action rollout from this seed: identical states for every model (the fair

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
-from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
+from sb3_dbc.envs import distractors
 from sb3_dbc.experiments.sweep import (
     METHOD_LABELS,
     METHODS,
@@ -72,8 +72,8 @@ TASKS = {
     "reacher-easy": ("reacher", "easy", 4),
     "cheetah-run": ("cheetah", "run", 4),
 }
-TRAIN_PHOTOS = list(DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2])
-HELD_OUT_PHOTOS = list(DEFAULT_PHOTOS[len(DEFAULT_PHOTOS) // 2 :])
+# The package's split of the default photographs, as lists (the run specs store them as JSON lists).
+TRAIN_PHOTOS, HELD_OUT_PHOTOS = list(distractors.TRAIN_PHOTOS), list(distractors.HELD_OUT_PHOTOS)
 #: Scale of the colour and camera settings and probes: the Distracting Control Suite's "medium" (0.2).
 AXIS_SCALE = 0.2
 SETTINGS: dict[str, dict[str, Any]] = {

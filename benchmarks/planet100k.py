@@ -43,7 +43,8 @@ from typing import Any
 import numpy as np
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
-from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
+from sb3_dbc.envs import distractors
+from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
 from sb3_dbc.experiments.sweep import (
     METHOD_LABELS,
     RunSpec,
@@ -60,10 +61,8 @@ PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "planet10
 
 #: task -> (domain, task, the benchmark's action repeat).
 TASKS = {
-    "cartpole-swingup": ("cartpole", "swingup", 8),
-    "ball_in_cup-catch": ("ball_in_cup", "catch", 4),
-    "reacher-easy": ("reacher", "easy", 4),
-    "cheetah-run": ("cheetah", "run", 4),
+    f"{domain}-{task}": (domain, task, PLANET_ACTION_REPEAT[domain])
+    for domain, task in (("cartpole", "swingup"), ("ball_in_cup", "catch"), ("reacher", "easy"), ("cheetah", "run"))
 }
 ENV_STEPS, EVAL_EVERY_ENV_STEPS, EVAL_EPISODES = 100_000, 10_000, 10
 #: Published returns at 100k environment steps, mean and std over 10 seeds: DrQ (Kostrikov, Yarats & Fergus 2020,
@@ -104,8 +103,8 @@ DRQ_PUBLISHED_CURVE = {"cartpole-swingup": {16_000: 182, 32_000: 274, 48_000: 36
 #: The aim for our DrQ: the published mean minus one published standard deviation.
 DRQ_AIM = {task: rows["DrQ"][0] - rows["DrQ"][1] for task, rows in PUBLISHED_ROWS.items()}
 
-TRAIN_PHOTOS = list(DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2])
-HELD_OUT_PHOTOS = list(DEFAULT_PHOTOS[len(DEFAULT_PHOTOS) // 2 :])
+# The package's split of the default photographs, as lists (the run specs store them as JSON lists).
+TRAIN_PHOTOS, HELD_OUT_PHOTOS = list(distractors.TRAIN_PHOTOS), list(distractors.HELD_OUT_PHOTOS)
 SETTINGS: dict[str, dict[str, Any]] = {
     "none": {"distractor": "none"},
     "video": {"distractor": "video", "distractor_kwargs": {"photos": TRAIN_PHOTOS}},

@@ -222,6 +222,10 @@ DEFAULT_PHOTOS = (
     "coins",
     "clock",
 )
+#: The benchmarks' split of :data:`DEFAULT_PHOTOS` into a training set (the first half) and a held-out set (the rest),
+#: for training under natural video and scoring or evaluating under backgrounds no training env shows.
+TRAIN_PHOTOS: tuple[str, ...] = DEFAULT_PHOTOS[: len(DEFAULT_PHOTOS) // 2]
+HELD_OUT_PHOTOS: tuple[str, ...] = DEFAULT_PHOTOS[len(DEFAULT_PHOTOS) // 2 :]
 
 
 def load_photo(name: str) -> np.ndarray:
