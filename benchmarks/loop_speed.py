@@ -56,15 +56,14 @@ def make_contenders(args: argparse.Namespace) -> dict[str, Any]:
 
 def time_loops(contenders: dict[str, Any], args: argparse.Namespace) -> dict[str, dict[str, list[float]]]:
     """Per contender and round: milliseconds per agent step, and the share of the gradient steps."""
-    profiles = {name: LoopProfile() for name in contenders}
-    for name, model in contenders.items():
-        model.learn(args.warmup, callback=profiles[name].callback(None))
+    for model in contenders.values():
+        model.learn(args.warmup)
     timings: dict[str, dict[str, list[float]]] = {name: {"ms": [], "update_share": []} for name in contenders}
     for _ in range(args.rounds):
         for name, model in contenders.items():
             profile = LoopProfile()
             start = time.perf_counter()
-            model.learn(args.steps, callback=profile.callback(None), reset_num_timesteps=False)
+            model.learn(args.steps, callback=profile.callback(), reset_num_timesteps=False)
             seconds = time.perf_counter() - start
             timings[name]["ms"].append(seconds / args.steps * 1000)
             timings[name]["update_share"].append(profile.seconds["updates_and_checkpoints"] / seconds)

@@ -309,7 +309,7 @@ class LoopProfile:
         self._mark = time.perf_counter()
         self._evaluating = 0.0
 
-    def callback(self, curve: CurveEvaluation | None) -> Any:
+    def callback(self) -> Any:
         from stable_baselines3.common.callbacks import BaseCallback
 
         profile = self
@@ -381,7 +381,7 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
                     verbose=0,
                 )
             )
-    callbacks.append(profile.callback(curve))
+    callbacks.append(profile.callback())
     invariance = None
     if spec.probes:
         probes = {name: np.load(path) for name, path in spec.probes.items()}
