@@ -87,6 +87,20 @@ def optimizer_states(model) -> list[dict]:
     return states
 
 
+def assert_same_training_state(resumed, reference) -> None:
+    """Counters, every policy tensor, every optimizer state and the entropy coefficient equal, bit for bit."""
+    assert resumed._n_updates == reference._n_updates and resumed._episode_num == reference._episode_num
+    ours, theirs = parameters(resumed), parameters(reference)
+    assert ours.keys() == theirs.keys()
+    for key in ours:
+        assert th.equal(ours[key], theirs[key]), key
+    for a, b in zip(optimizer_states(resumed), optimizer_states(reference), strict=True):
+        for index, state in a["state"].items():
+            for name, value in state.items():
+                assert th.equal(value, b["state"][index][name]), name
+    assert th.equal(resumed.log_ent_coef, reference.log_ent_coef)
+
+
 def assert_same_buffer(a, b) -> None:
     assert (a.pos, a.full) == (b.pos, b.full)
     for name, value in vars(a).items():
@@ -198,17 +212,7 @@ def test_resumed_run_equals_uninterrupted_run_with_fresh_episode(tmp_path, kind)
     reference.learn(TOTAL, callback=FreshEpisodeAt(step))
 
     assert resumed.num_timesteps == reference.num_timesteps == TOTAL
-    assert resumed._n_updates == reference._n_updates
-    assert resumed._episode_num == reference._episode_num
-    ours, theirs = parameters(resumed), parameters(reference)
-    assert ours.keys() == theirs.keys()
-    for key in ours:
-        assert th.equal(ours[key], theirs[key]), key  # bit for bit
-    for a, b in zip(optimizer_states(resumed), optimizer_states(reference), strict=True):
-        for index, state in a["state"].items():
-            for name, value in state.items():
-                assert th.equal(value, b["state"][index][name]), name
-    assert th.equal(resumed.log_ent_coef, reference.log_ent_coef)
+    assert_same_training_state(resumed, reference)
     assert_same_buffer(resumed.replay_buffer, reference.replay_buffer)
     np.testing.assert_array_equal(resumed._last_obs, reference._last_obs)
 
@@ -524,14 +528,5 @@ def test_cli_run_killed_twice_at_random_points_equals_an_uninterrupted_run(tmp_p
     resumed = DBCSAC.load(run / f"{name}.zip", buffer_size=1)
     reference = DBCSAC.load(reference_run / f"{name}.zip", buffer_size=1)
     assert resumed.num_timesteps == reference.num_timesteps == total
-    assert resumed._n_updates == reference._n_updates and resumed._episode_num == reference._episode_num
-    ours, theirs = parameters(resumed), parameters(reference)
-    assert ours.keys() == theirs.keys()
-    for key in ours:
-        assert th.equal(ours[key], theirs[key]), key  # bit for bit
-    for a, b in zip(optimizer_states(resumed), optimizer_states(reference), strict=True):
-        for index, state in a["state"].items():
-            for state_name, value in state.items():
-                assert th.equal(value, b["state"][index][state_name]), state_name
-    assert th.equal(resumed.log_ent_coef, reference.log_ent_coef)
+    assert_same_training_state(resumed, reference)
     assert_same_buffer(load_from_pkl(run / "replay_buffer.pkl"), load_from_pkl(reference_run / "replay_buffer.pkl"))
