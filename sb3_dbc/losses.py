@@ -15,8 +15,9 @@ where ``P`` is a diagonal-Gaussian latent dynamics model and ``W2`` has the clos
 import torch as th
 from torch.nn import functional as F
 
-#: Accepted values of ``distance`` in :func:`bisimulation_loss`.
-BISIM_DISTANCES = ("l1", "smooth_l1_per_dim")
+#: The two forms of DBC's loss that :func:`bisimulation_loss` computes (its ``distance`` argument). The distances
+#: ``DBCSAC(bisim_distance=...)`` accepts are the table :data:`sb3_dbc.objectives.distances.BISIM_DISTANCES`.
+DBC_LOSS_FORMS = ("l1", "smooth_l1_per_dim")
 
 
 def safe_sqrt(x: th.Tensor) -> th.Tensor:
@@ -127,8 +128,8 @@ def bisimulation_loss(
     :param distance: ``"l1"`` (paper) or ``"smooth_l1_per_dim"`` (authors' code)
     :return: scalar tensor
     """
-    if distance not in BISIM_DISTANCES:
-        raise ValueError(f"Unknown bisimulation distance {distance!r}; accepted: {', '.join(BISIM_DISTANCES)}")
+    if distance not in DBC_LOSS_FORMS:
+        raise ValueError(f"Unknown bisimulation distance {distance!r}; accepted: {', '.join(DBC_LOSS_FORMS)}")
     check_pairs("bisimulation_loss(z)", z_i, z_j)
     batch_size = z_i.shape[0]
     if r_i.shape != r_j.shape or r_i.numel() != batch_size:

@@ -34,6 +34,7 @@ from sb3_dbc.objectives import (
     NoAuxiliaryObjective,
     ReconstructionObjective,
 )
+from sb3_dbc.objectives.distances import BISIM_DISTANCES
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -245,7 +246,7 @@ def test_arguments_of_another_method_fail_before_any_network_is_built(monkeypatc
         (CastroBisimSAC, {"psi_hidden": 0}, "psi_hidden must be an integer >= 1, got 0"),
         (CastroBisimSAC, {"psi_tau": 1.5}, r"psi_tau must be a number in \[0, 1\], got 1.5"),
         (CastroBisimSAC, {"psi_pairs": "half"}, "Unknown psi_pairs 'half'; accepted: all, permutation"),
-        (DBCSAC, {"bisim_distance": "cosine"}, "accepted: smooth_l1_per_dim, l1, mico, simsr"),
+        (DBCSAC, {"bisim_distance": "cosine"}, f"accepted: {', '.join(BISIM_DISTANCES)}$"),
         (DBCSAC, {"bisim_distance": "mico", "latent_max_norm": -1}, "latent_max_norm must be a number > 0"),
     ],
 )

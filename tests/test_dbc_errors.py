@@ -8,6 +8,7 @@ from gymnasium import spaces
 from stable_baselines3.common.torch_layers import NatureCNN
 
 from sb3_dbc import DBCSAC
+from sb3_dbc.objectives.distances import BISIM_DISTANCES
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -49,8 +50,8 @@ def test_unknown_policy_alias():
             {"transition_model": "gaussian"},
             "Unknown transition_model 'gaussian'; accepted: probabilistic, deterministic, ensemble",
         ),
-        ({"bisim_distance": "l2"}, "Unknown bisim_distance 'l2'; accepted: smooth_l1_per_dim, l1, mico, simsr"),
-        ({"bisim_distance": "cosine"}, "Unknown bisim_distance 'cosine'; accepted: smooth_l1_per_dim, l1, mico, simsr"),
+        ({"bisim_distance": "l2"}, f"Unknown bisim_distance 'l2'; accepted: {', '.join(BISIM_DISTANCES)}$"),
+        ({"bisim_distance": "cosine"}, f"Unknown bisim_distance 'cosine'; accepted: {', '.join(BISIM_DISTANCES)}$"),
         ({"latent_max_norm": -1}, r"latent_max_norm must be a number > 0 \(or None: off\), got -1"),
         ({"latent_max_norm": 0.0}, "latent_max_norm must be a number > 0 .* got 0.0"),
         ({"intrinsic_reward_coef": -0.5}, "intrinsic_reward_coef must be a number >= 0, got -0.5"),

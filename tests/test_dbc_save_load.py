@@ -171,7 +171,7 @@ def test_load_of_a_sibling_methods_zip_names_it(tmp_path):
     assert type(loaded) is MyDBCSAC and loaded._saved_class.endswith("MyDBCSAC")
 
 
-def test_load_of_a_zip_saved_before_the_class_was_recorded_checks_the_objective(tmp_path):
+def test_load_of_a_zip_that_names_no_saving_class_checks_the_objective(tmp_path):
     model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny_dbc_kwargs())
     model.save(tmp_path / "old.zip", exclude=["_saved_class"])
     with pytest.raises(ValueError, match=r"training BisimulationObjective, not by EncoderSAC .*DBCSAC\.load"):

@@ -1,6 +1,7 @@
 """sb3_dbc.objectives.distances: the distance functions against hand-computed values, the table of distances, and
 BisimulationObjective with each entry (a new distance is one entry there and its hand-value test here)."""
 
+import inspect
 import math
 
 import numpy as np
@@ -14,6 +15,7 @@ from sb3_dbc.losses import bisimulation_loss
 from sb3_dbc.objectives import BisimulationObjective, LatentBatch
 from sb3_dbc.objectives.distances import (
     BISIM_DISTANCES,
+    NEXT_LATENTS,
     BisimDistance,
     angular_distance,
     cosine_distance,
@@ -95,15 +97,14 @@ def test_max_norm_projection_and_prediction_error():
 
 
 def test_the_table():
-    assert list(BISIM_DISTANCES) == ["smooth_l1_per_dim", "l1", "mico", "simsr"]
-    assert {name: d.next_latents for name, d in BISIM_DISTANCES.items()} == {
-        "smooth_l1_per_dim": "predicted",
-        "l1": "predicted",
-        "mico": "sampled",
-        "simsr": "sampled",
-    }
-    assert dict(BISIM_DISTANCES["mico"].options) == {"beta": 0.1}
-    assert dict(BISIM_DISTANCES["simsr"].options) == {"reward_scale": 1.0}
+    # DBC's default distance is an entry, and every entry is well formed (its loss is checked by the tests below).
+    default = inspect.signature(BisimulationObjective).parameters["bisim_distance"].default
+    assert BISIM_DISTANCES[default].next_latents == "predicted"
+    for name, distance in BISIM_DISTANCES.items():
+        assert isinstance(distance, BisimDistance), name
+        assert distance.next_latents in NEXT_LATENTS, name
+        assert distance.max_norm_ord in (1, 2, None), name
+        assert all(isinstance(value, float) and value >= 0 for value in distance.options.values()), name
     with pytest.raises(TypeError):
         BISIM_DISTANCES["l1"] = BISIM_DISTANCES["mico"]  # read-only: extend it in the module, with a test
     with pytest.raises(ValueError, match="Unknown next_latents 'dreamed'"):
@@ -192,7 +193,7 @@ def test_max_norm_uses_the_distances_norm():
     [
         (
             {"bisim_distance": "l2"},
-            "Unknown bisim_distance 'l2'; accepted: smooth_l1_per_dim, l1, mico, simsr",
+            f"Unknown bisim_distance 'l2'; accepted: {', '.join(BISIM_DISTANCES)}$",
         ),
         (
             {"bisim_distance": "smoth_l1_per_dim"},

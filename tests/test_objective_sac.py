@@ -2,15 +2,22 @@
 its equivalence with the named methods, the hooks it gives objectives (a loss without gradient skips the auxiliary
 step, ``update_targets``), argument errors, and save/load with a user's objective."""
 
+import inspect
+
 import numpy as np
 import pytest
 import torch as th
 from dbc_fakes import TinyStateEnv, image_env, single_thread, tiny  # noqa: F401  (single_thread is a fixture)
 from gymnasium import spaces
+from stable_baselines3 import SAC
+from stable_baselines3.common.save_util import recursive_getattr
 from torch import nn
 
 from sb3_dbc import DBCSAC, CastroBisimSAC, EncoderSAC, ObjectiveSAC, ReconstructionSAC
+from sb3_dbc.baselines import BASELINES
 from sb3_dbc.objective_sac import resolve_objective
+from sb3_dbc.objective_sac.arguments import method_option_names
+from sb3_dbc.objective_sac.optimizers import OPTIMIZER_GROUPS
 from sb3_dbc.objectives import (
     OBJECTIVES,
     AuxiliaryObjective,
@@ -50,7 +57,8 @@ def test_the_objective_by_name_class_path_or_policy_kwargs():
     assert resolve_objective("castro") is CastroBisimObjective
     assert resolve_objective(CastroBisimObjective) is CastroBisimObjective
     assert resolve_objective("sb3_dbc.objectives:ReconstructionObjective") is ReconstructionObjective
-    assert set(OBJECTIVES) == {"none", "bisimulation", "reconstruction", "contrastive", "deepmdp", "castro"}
+    for name, objective in OBJECTIVES.items():
+        assert resolve_objective(name) is objective
     for spec in (
         dict(objective="castro", objective_kwargs={"psi_hidden": 16}),
         dict(objective=CastroBisimObjective, objective_kwargs={"psi_hidden": 16}),
@@ -137,7 +145,7 @@ def test_tensorboard_name_is_the_class(tmp_path):
 @pytest.mark.parametrize(
     ("kwargs", "error", "message"),
     [
-        ({}, ValueError, "ObjectiveSAC needs an objective: objective=<one of none, bisimulation"),
+        ({}, ValueError, f"ObjectiveSAC needs an objective: objective=<one of {', '.join(OBJECTIVES)}, 'module:Class'"),
         ({"objective": "bisim"}, ValueError, r"Unknown objective 'bisim' \(did you mean 'bisimulation'\?\); accepted: none"),
         ({"objective": "no_such_module:Thing"}, ValueError, "objective 'no_such_module:Thing' cannot be imported"),
         ({"objective": nn.Linear}, ValueError, "objective must be one of none, .*AuxiliaryObjective subclass, got"),
@@ -204,3 +212,49 @@ def test_a_replaced_lr_schedule_that_would_drive_nothing_is_refused(algo, kwargs
     model.lr_schedule = lambda progress: 2e-5
     with pytest.raises(ValueError, match=r"model.lr_schedule was replaced .* would drive no optimizer: .*actor_lr=0.0001"):
         model.learn(30)
+
+
+@pytest.mark.parametrize("algo", [ObjectiveSAC, DBCSAC, *BASELINES.values()])
+def test_sacs_arguments_keep_their_order_and_ours_are_keyword_only(algo):
+    sac = [name for name in inspect.signature(SAC.__init__).parameters if name != "self"]
+    parameters = inspect.signature(ObjectiveSAC.__init__).parameters
+    assert list(parameters)[1 : len(sac) + 1] == sac
+    ours = [p for name, p in parameters.items() if name not in sac and name != "self"]
+    assert ours and all(p.kind in (p.KEYWORD_ONLY, p.VAR_KEYWORD) for p in ours)
+    # A method passes SAC's positional arguments on in SAC's order; its own (its objective's options) are keyword-only.
+    own = inspect.signature(algo.__init__).parameters
+    positional = [name for name, p in own.items() if p.kind is p.POSITIONAL_OR_KEYWORD]
+    assert positional in (["self", *sac], ["self", "policy", "env"])
+    model = algo("MlpPolicy", TinyStateEnv(), 3e-4, 150, 10, 8, _init_setup_model=False, **extra_arguments(algo))
+    assert (model.learning_rate, model.buffer_size, model.learning_starts, model.batch_size) == (3e-4, 150, 10, 8)
+
+
+def extra_arguments(algo: type) -> dict:
+    return {"objective": "none"} if algo is ObjectiveSAC else {}
+
+
+@pytest.mark.parametrize("algo", [DBCSAC, *BASELINES.values()])
+def test_a_methods_options_are_kept_as_attributes_and_reach_its_objective(algo):
+    options = method_option_names(algo)
+    defaults = {name: inspect.signature(algo.__init__).parameters[name].default for name in options}
+    model = algo("MlpPolicy", TinyStateEnv(), **tiny())
+    assert {name: getattr(model, name) for name in options} == defaults
+    objective_parameters = inspect.signature(algo.objective_class.__init__).parameters
+    assert set(model._objective_kwargs()) <= set(objective_parameters)
+
+
+def test_the_optimizer_table_builds_saves_and_schedules_every_optimizer():
+    model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(critic_lr=2e-4, dynamics_betas=(0.5, 0.9)))
+    assert list(model._optimizers()) == [group.name for group in OPTIMIZER_GROUPS]
+    state_dicts, _ = model._get_torch_save_params()
+    parameters = inspect.signature(ObjectiveSAC.__init__).parameters
+    for group in OPTIMIZER_GROUPS:
+        assert f"{group.name}_lr" in parameters and f"{group.name}_betas" in parameters
+        optimizer = recursive_getattr(model, group.attribute)
+        assert group.attribute in state_dicts
+        assert {id(p) for g in optimizer.param_groups for p in g["params"]} == {id(p) for p in group.parameters(model)}
+    assert model.critic.optimizer.param_groups[0]["lr"] == pytest.approx(2e-4)
+    assert tuple(model.policy.aux_optimizer.param_groups[0]["betas"]) == (0.5, 0.9)
+    # Without a learned entropy coefficient (and for an objective without parameters) a group has no optimizer.
+    encoder_sac = EncoderSAC("MlpPolicy", TinyStateEnv(), **tiny(ent_coef=0.1))
+    assert list(encoder_sac._optimizers()) == ["actor", "critic", "encoder"]

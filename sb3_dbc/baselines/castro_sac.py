@@ -5,6 +5,7 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import CastroBisimObjective
 
 
@@ -21,12 +22,12 @@ class CastroBisimSAC(ObjectiveSAC):
 
     :param policy: ``"CnnPolicy"``, ``"MlpPolicy"`` or a policy class
     :param env: the environment
-    :param args: :class:`~sb3_dbc.ObjectiveSAC`'s positional arguments after ``env``
+    :param args: SB3 :class:`~stable_baselines3.SAC`'s positional arguments after ``env``, in its order
     :param psi_hidden: hidden width of ``psi``
     :param psi_tau: Polyak rate of ``psi_target`` (1: a hard copy at each target update, as Castro does)
     :param psi_pairs: ``"all"`` (every ordered pair of the batch, Castro) or ``"permutation"`` (B pairs, as DBC)
     :param psi_coef: weight of the loss
-    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments
+    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments (not ``objective``, ``objective_kwargs``)
     """
 
     objective_class = CastroBisimObjective
@@ -42,17 +43,4 @@ class CastroBisimSAC(ObjectiveSAC):
         psi_coef: float = 1.0,
         **kwargs: Any,
     ) -> None:
-        self.psi_hidden = psi_hidden
-        self.psi_tau = psi_tau
-        self.psi_pairs = psi_pairs
-        self.psi_coef = psi_coef
-        super().__init__(policy, env, *args, **kwargs)
-
-    def _objective_kwargs(self) -> dict[str, Any]:
-        return dict(
-            discount=self.gamma,
-            psi_hidden=self.psi_hidden,
-            psi_tau=self.psi_tau,
-            psi_pairs=self.psi_pairs,
-            psi_coef=self.psi_coef,
-        )
+        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(CastroBisimSAC.__init__, locals()))

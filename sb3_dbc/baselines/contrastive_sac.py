@@ -5,6 +5,7 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import ContrastiveObjective
 
 
@@ -18,11 +19,11 @@ class ContrastiveSAC(ObjectiveSAC):
 
     :param policy: ``"CnnPolicy"``, ``"MlpPolicy"`` or a policy class
     :param env: the environment
-    :param args: :class:`~sb3_dbc.ObjectiveSAC`'s positional arguments after ``env``
+    :param args: SB3 :class:`~stable_baselines3.SAC`'s positional arguments after ``env``, in its order
     :param contrastive_coef: weight of the InfoNCE loss
     :param temperature: divides the scores
     :param contrastive_keys: ``"target"`` (target-encoder next latents) or ``"online"`` (online encoder, detached)
-    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments
+    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments (not ``objective``, ``objective_kwargs``)
     """
 
     objective_class = ContrastiveObjective
@@ -37,12 +38,4 @@ class ContrastiveSAC(ObjectiveSAC):
         contrastive_keys: str = "target",
         **kwargs: Any,
     ) -> None:
-        self.contrastive_coef = contrastive_coef
-        self.temperature = temperature
-        self.contrastive_keys = contrastive_keys
-        super().__init__(policy, env, *args, **kwargs)
-
-    def _objective_kwargs(self) -> dict[str, Any]:
-        return dict(
-            contrastive_coef=self.contrastive_coef, temperature=self.temperature, contrastive_keys=self.contrastive_keys
-        )
+        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(ContrastiveSAC.__init__, locals()))

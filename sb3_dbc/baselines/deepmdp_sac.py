@@ -5,6 +5,7 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import DeepMDPObjective
 
 
@@ -20,11 +21,11 @@ class DeepMDPSAC(ObjectiveSAC):
 
     :param policy: ``"CnnPolicy"``, ``"MlpPolicy"`` or a policy class
     :param env: the environment
-    :param args: :class:`~sb3_dbc.ObjectiveSAC`'s positional arguments after ``env``
+    :param args: SB3 :class:`~stable_baselines3.SAC`'s positional arguments after ``env``, in its order
     :param reward_input: ``"latent_action"`` (DeepMDP) or ``"next_latent"`` (DBC's reward decoder)
     :param transition_model: ``"probabilistic"``, ``"deterministic"`` or ``"ensemble"``
     :param ensemble_size: members of the ensemble
-    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments
+    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments (not ``objective``, ``objective_kwargs``)
     """
 
     objective_class = DeepMDPObjective
@@ -39,10 +40,4 @@ class DeepMDPSAC(ObjectiveSAC):
         ensemble_size: int = 5,
         **kwargs: Any,
     ) -> None:
-        self.reward_input = reward_input
-        self.transition_model = transition_model
-        self.ensemble_size = ensemble_size
-        super().__init__(policy, env, *args, **kwargs)
-
-    def _objective_kwargs(self) -> dict[str, Any]:
-        return dict(transition_model=self.transition_model, ensemble_size=self.ensemble_size, reward_input=self.reward_input)
+        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(DeepMDPSAC.__init__, locals()))

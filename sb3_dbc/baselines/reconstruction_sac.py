@@ -5,6 +5,7 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import ReconstructionObjective
 
 
@@ -21,11 +22,11 @@ class ReconstructionSAC(ObjectiveSAC):
 
     :param policy: ``"CnnPolicy"``, ``"MlpPolicy"`` (state vectors: an MLP decoder) or a policy class
     :param env: the environment
-    :param args: :class:`~sb3_dbc.ObjectiveSAC`'s positional arguments after ``env``
+    :param args: SB3 :class:`~stable_baselines3.SAC`'s positional arguments after ``env``, in its order
     :param reconstruction_coef: weight of the reconstruction error
     :param latent_l2_coef: weight of the latent L2 penalty (SAC-AE: 1e-6)
     :param image_offset: subtracted from the [0, 1] images to form the target (0.5: SAC-AE's [-0.5, 0.5] range)
-    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments
+    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments (not ``objective``, ``objective_kwargs``)
     """
 
     objective_class = ReconstructionObjective
@@ -40,17 +41,10 @@ class ReconstructionSAC(ObjectiveSAC):
         image_offset: float = 0.5,
         **kwargs: Any,
     ) -> None:
-        self.reconstruction_coef = reconstruction_coef
-        self.latent_l2_coef = latent_l2_coef
-        self.image_offset = image_offset
-        super().__init__(policy, env, *args, **kwargs)
+        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(ReconstructionSAC.__init__, locals()))
 
     def _objective_kwargs(self) -> dict[str, Any]:
+        # The decoder mirrors the encoder's convolutions.
         encoder_kwargs = self.policy_kwargs.get("features_extractor_kwargs") or {}
-        return dict(
-            reconstruction_coef=self.reconstruction_coef,
-            latent_l2_coef=self.latent_l2_coef,
-            image_offset=self.image_offset,
-            num_filters=encoder_kwargs.get("num_filters", 32),
-            num_layers=encoder_kwargs.get("num_layers", 4),
-        )
+        num_filters, num_layers = encoder_kwargs.get("num_filters", 32), encoder_kwargs.get("num_layers", 4)
+        return {**super()._objective_kwargs(), "num_filters": num_filters, "num_layers": num_layers}

@@ -8,8 +8,8 @@ gradients and the optimizer states. An
 objective may let its own forward run under autocast (``AuxiliaryObjective.bf16_autocast``, the reconstruction
 decoder's deconvolutions); it then casts its networks' outputs to float32 before its losses.
 
-Autocast over the whole gradient step (MLPs and output layers included) was measured first and learned worse from
-pixels (``docs/precision.md``); the convolutions and the heads' Linear alone keep most of the speed.
+Not the whole gradient step: autocast over the MLPs and output layers too learns worse from pixels
+(``docs/precision.md``), and the convolutions and the heads' Linear alone keep most of the speed.
 """
 
 from __future__ import annotations

@@ -6,6 +6,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.common.checks import check_number
 from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import BisimulationObjective
 
 
@@ -35,16 +36,15 @@ class DBCSAC(ObjectiveSAC):
     :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.DBCEncoder`), ``"MlpPolicy"`` (state vectors),
         ``"MultiInputPolicy"`` (Dict observations: images and vectors, e.g. pixels plus proprioception), or a class
     :param env: the environment (Box or Dict-of-Box observations, Box actions)
-    :param args: :class:`~sb3_dbc.ObjectiveSAC`'s positional arguments after ``env`` (``learning_rate``, ...)
+    :param args: SB3 :class:`~stable_baselines3.SAC`'s positional arguments after ``env``, in its order
+        (``learning_rate``, ``buffer_size``, ...; see :class:`~sb3_dbc.ObjectiveSAC`)
     :param bisim_coef: weight of the bisimulation loss (>= 0)
-    :param bisim_distance: latent distance of the bisimulation loss, a key of
-        :data:`~sb3_dbc.objectives.distances.BISIM_DISTANCES`: ``"smooth_l1_per_dim"`` (authors' code), ``"l1"``
-        (paper, Eq. 4), ``"mico"`` (MICo: ``(||x||^2 + ||y||^2) / 2 + beta * angle(x, y)``) or ``"simsr"`` (SimSR:
-        ``1 - cos(x, y)``)
-    :param bisim_distance_kwargs: the distance's own options: ``{"beta": 0.1}`` for MICo's angular term,
-        ``{"reward_scale": 1.0}`` for SimSR's reward gap; none for DBC's distances
-    :param latent_max_norm: radius of the max-norm projection of the latents in the bisimulation term (L1 ball for
-        the L1 distances, L2 for MICo; not with ``"simsr"``), or ``None`` (off)
+    :param bisim_distance: latent distance of the bisimulation loss, a key of the table
+        :data:`~sb3_dbc.objectives.distances.BISIM_DISTANCES` (default: ``"smooth_l1_per_dim"``, the authors' code)
+    :param bisim_distance_kwargs: the distance's own options, those of its table entry (``BisimDistance.options``,
+        with their defaults)
+    :param latent_max_norm: radius of the max-norm projection of the latents in the bisimulation term, on the ball of
+        the distance's norm (``BisimDistance.max_norm_ord``; refused for a distance without one), or ``None`` (off)
     :param intrinsic_reward_coef: weight of the dynamics model's prediction error added to the rewards of the
         bisimulation target (0: off; logged as ``train/intrinsic_reward``, its batch mean before the coefficient);
         the critic's rewards stay the environment's
@@ -57,9 +57,8 @@ class DBCSAC(ObjectiveSAC):
     :param inverse_dynamics_coef: weight of robust DBC's inverse-dynamics loss, the MSE of an
         :class:`~sb3_dbc.objectives.networks.InverseDynamicsModel` predicting the replay action from ``(z, next_z)``
         (gradient to the encoder through ``z``; logged as ``train/inverse_dynamics_loss``); 0: off
-    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments (SAC's, ``encoder_tau``, ``actor_update_freq``,
-        the per-network learning rates and betas, ``update_order``, ``augmentation``, ...), except ``objective`` and
-        ``objective_kwargs``
+    :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments (SAC's, and its own: schedule, optimizer groups,
+        compute, augmentation), except ``objective`` and ``objective_kwargs``
     """
 
     objective_class = BisimulationObjective
@@ -81,30 +80,12 @@ class DBCSAC(ObjectiveSAC):
         inverse_dynamics_coef: float = 0.0,
         **kwargs: Any,
     ) -> None:
-        self.bisim_coef = bisim_coef
-        self.bisim_distance = bisim_distance
-        self.bisim_distance_kwargs = dict(bisim_distance_kwargs or {})
-        self.latent_max_norm = latent_max_norm
-        self.intrinsic_reward_coef = intrinsic_reward_coef
-        self.transition_model = transition_model
-        self.ensemble_size = ensemble_size
-        self.detach_dynamics = detach_dynamics
         if bisim_discount is not None:
             check_number("bisim_discount", bisim_discount, 0, 1, high_open=True, why=" (or None: gamma)")
-        self.bisim_discount = bisim_discount
-        self.inverse_dynamics_coef = inverse_dynamics_coef
-        super().__init__(policy, env, *args, **kwargs)
+        bisim_distance_kwargs = dict(bisim_distance_kwargs or {})  # kept (and saved) as a dict
+        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(DBCSAC.__init__, locals()))
 
     def _objective_kwargs(self) -> dict[str, Any]:
-        return dict(
-            transition_model=self.transition_model,
-            ensemble_size=self.ensemble_size,
-            bisim_distance=self.bisim_distance,
-            bisim_distance_kwargs=self.bisim_distance_kwargs,
-            bisim_coef=self.bisim_coef,
-            latent_max_norm=self.latent_max_norm,
-            intrinsic_reward_coef=self.intrinsic_reward_coef,
-            discount=self.gamma if self.bisim_discount is None else self.bisim_discount,
-            detach_dynamics=self.detach_dynamics,
-            inverse_dynamics_coef=self.inverse_dynamics_coef,
-        )
+        kwargs = super()._objective_kwargs()
+        bisim_discount = kwargs.pop("bisim_discount")  # the objective's discount, gamma unless given
+        return {**kwargs, "discount": self.gamma if bisim_discount is None else bisim_discount}

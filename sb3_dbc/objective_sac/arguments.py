@@ -4,20 +4,17 @@ and what is accepted, before any buffer or network is built."""
 
 import importlib
 import inspect
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from gymnasium import spaces
 
 from sb3_dbc.common.checks import check_choice, check_int, check_keys, check_number, close_match_hint
+from sb3_dbc.objective_sac.optimizers import AUXILIARY_OPTIMIZER_ARGUMENTS, OPTIMIZER_GROUPS
 from sb3_dbc.objectives import OBJECTIVES, AuxiliaryObjective
 
 #: Accepted values of ``update_order``.
 UPDATE_ORDERS = ("fused", "sequential")
-#: The optimizer groups, each with its own learning rate (``<group>_lr``) and Adam betas (``<group>_betas``).
-OPTIMIZER_GROUPS = ("actor", "critic", "encoder", "dynamics", "ent_coef")
-#: Arguments of the encoder's auxiliary optimizer and the objective's optimizer: refused for an objective that
-#: trains nothing (``trains_encoder = False``), whose optimizers would never step.
-AUX_OPTIMIZER_ARGUMENTS = ("encoder_lr", "encoder_betas", "dynamics_lr", "dynamics_betas", "dynamics_weight_decay")
 #: The objective arguments the policy passes itself.
 _POLICY_SUPPLIED = ("self", "latent_dim", "action_space", "observation_space")
 
@@ -90,6 +87,41 @@ def choose_objective(
     return objective, objective_kwargs
 
 
+def keyword_only_arguments(init: Callable[..., Any], call_locals: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword-only arguments of ``init`` with their values: what a method's ``__init__`` passes on to
+    ObjectiveSAC as its objective's options, ``super().__init__(..., **keyword_only_arguments(Method.__init__,
+    locals()))``, so that each option is named once, in the signature.
+
+    :param init: the method's ``__init__``
+    :param call_locals: its ``locals()`` at the start of the call
+    """
+    parameters = inspect.signature(init).parameters.values()
+    return {p.name: call_locals[p.name] for p in parameters if p.kind is inspect.Parameter.KEYWORD_ONLY}
+
+
+def method_option_names(algo_class: type) -> list[str]:
+    """The objective options of a method: the keyword-only arguments of the ``__init__`` of each class of its MRO
+    that names an objective in its own body (``objective_class``); ObjectiveSAC itself has none."""
+    return [
+        name
+        for cls in algo_class.__mro__
+        if "__init__" in vars(cls) and "objective_class" in vars(cls) and cls.objective_class is not None
+        for name, parameter in inspect.signature(cls.__init__).parameters.items()
+        if parameter.kind is parameter.KEYWORD_ONLY
+    ]
+
+
+def set_method_options(algo: Any, method_options: dict[str, Any]) -> None:
+    """Keep a method's objective options as attributes of ``algo`` (saved with the model, read by
+    ``_objective_kwargs``); refuse any other keyword argument."""
+    names = method_option_names(type(algo))
+    unknown = {name: value for name, value in method_options.items() if name not in names}
+    if unknown:
+        refuse_unknown_arguments(type(algo), unknown)
+    for name, value in method_options.items():
+        setattr(algo, name, value)
+
+
 def refuse_unknown_arguments(algo_class: type, unknown: dict[str, Any]) -> None:
     """Raise a TypeError naming each unknown keyword argument, with the closest accepted one."""
     accepted = {
@@ -160,18 +192,21 @@ def check_arguments(
     check_number("dynamics_weight_decay", algo.dynamics_weight_decay, 0)
     _check_ent_coef(ent_coef)
     check_choice("update_order", algo.update_order, UPDATE_ORDERS)
-    lrs = {"learning_rate": learning_rate, "ent_coef_lr": algo.ent_coef_lr}
-    lrs.update({f"{group}_lr": getattr(algo, f"{group}_lr") for group in ("actor", "critic", "encoder", "dynamics")})
+    lrs = {
+        "learning_rate": learning_rate,
+        **{f"{group.name}_lr": getattr(algo, f"{group.name}_lr") for group in OPTIMIZER_GROUPS},
+    }
     for arg, value in lrs.items():
         if isinstance(value, (int, float)) and not value > 0:
             raise ValueError(f"{arg} must be > 0 (or a schedule), got {value}")
     for group in OPTIMIZER_GROUPS:
-        betas = getattr(algo, f"{group}_betas")
+        betas = getattr(algo, f"{group.name}_betas")
         if len(betas) != 2 or not all(0.0 <= b < 1.0 for b in betas):
-            raise ValueError(f"{group}_betas must be two numbers in [0, 1), got {betas}")
+            raise ValueError(f"{group.name}_betas must be two numbers in [0, 1), got {betas}")
     if algo.objective is not None and not algo.objective.trains_encoder:
+        # The optimizers that step with the auxiliary gradient only would never step.
         defaults = inspect.signature(base_init).parameters
-        unused = [arg for arg in AUX_OPTIMIZER_ARGUMENTS if getattr(algo, arg) != defaults[arg].default]
+        unused = [arg for arg in AUXILIARY_OPTIMIZER_ARGUMENTS if getattr(algo, arg) != defaults[arg].default]
         if unused:
             raise TypeError(
                 f"{name} trains no auxiliary objective ({algo.objective.__name__}), so {', '.join(unused)} "

@@ -9,7 +9,6 @@ import inspect
 import io
 import pathlib
 import warnings
-from collections import defaultdict
 from collections.abc import Iterable
 from typing import Any, ClassVar, TypeVar
 
@@ -21,17 +20,24 @@ from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.save_util import recursive_getattr
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, PyTorchObs, ReplayBufferSamples, Schedule
-from stable_baselines3.common.utils import FloatSchedule, get_device, polyak_update, update_learning_rate
-from torch.nn import functional as F
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import get_device, update_learning_rate
 
 from sb3_dbc.buffers import DictFrameStackReplayBuffer, FrameStackReplayBuffer, frame_stack_from_env
-from sb3_dbc.common.augmentation import augment, check_augmentation
+from sb3_dbc.common.augmentation import check_augmentation
 from sb3_dbc.common.checks import check_bool, check_int
 from sb3_dbc.common.extras import require_tensorboard
 from sb3_dbc.common.freezing import freeze_encoder
-from sb3_dbc.common.precision import autocast, check_precision, uses_bf16
-from sb3_dbc.objective_sac.arguments import OBJECTIVES, check_arguments, choose_objective, refuse_unknown_arguments
+from sb3_dbc.common.precision import check_precision
+from sb3_dbc.objective_sac.arguments import (
+    OBJECTIVES,
+    check_arguments,
+    choose_objective,
+    method_option_names,
+    set_method_options,
+)
+from sb3_dbc.objective_sac.gradient_step import GradientStep
+from sb3_dbc.objective_sac.optimizers import build_optimizers, group_schedules, model_optimizers, saved_optimizer_states
 from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy, MultiInputPolicy
 from sb3_dbc.objective_sac.saving import (
     CORRUPT_ERRORS,
@@ -41,15 +47,16 @@ from sb3_dbc.objective_sac.saving import (
     describe,
     read_saved_data,
 )
-from sb3_dbc.objectives import AuxiliaryObjective, LatentBatch
+from sb3_dbc.objectives import AuxiliaryObjective
 
 SelfObjectiveSAC = TypeVar("SelfObjectiveSAC", bound="ObjectiveSAC")
 
 
-class ObjectiveSAC(SAC):
+class ObjectiveSAC(GradientStep, SAC):
     """SAC on a shared encoder with an auxiliary representation objective (DBC's agent, any objective).
 
-    One gradient step (a global counter ``_n_updates`` drives every schedule, across ``train()`` calls):
+    One gradient step (:mod:`~sb3_dbc.objective_sac.gradient_step`; a global counter ``_n_updates`` drives every
+    schedule, across ``train()`` calls):
 
     1. critic: soft TD loss on the encoder latent; the critic optimizer steps the Q heads and the encoder;
     2. encoder + objective: the objective's loss on a :class:`~sb3_dbc.objectives.LatentBatch`; the encoder
@@ -73,8 +80,15 @@ class ObjectiveSAC(SAC):
     with ``objective_kwargs``, or the same as ``policy_kwargs["aux_objective_class"]`` /
     ``["aux_objective_kwargs"]``. The policy builds it as ``objective(latent_dim, action_space, observation_space,
     **objective_kwargs)``; an objective with a ``discount`` argument gets ``gamma`` unless ``objective_kwargs``
-    sets it. A subclass names its objective in :attr:`objective_class` and builds its arguments in
-    :meth:`_objective_kwargs`; it refuses ``objective`` and ``objective_kwargs``.
+    sets it. A method (a subclass) names its objective in :attr:`objective_class` and declares the objective's options
+    once, as keyword-only arguments of its ``__init__``, which passes them on with
+    ``super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(Method.__init__, locals()))``
+    (:func:`~sb3_dbc.objective_sac.arguments.keyword_only_arguments`); they become attributes and, by name, the
+    objective's arguments (:meth:`_objective_kwargs`). It refuses ``objective`` and ``objective_kwargs``.
+
+    The arguments: SB3 :class:`~stable_baselines3.SAC`'s, in its order and with its meaning (some defaults are the DBC
+    authors'), then this package's, keyword-only, in five groups: schedule, optimizer groups, compute, objective,
+    augmentation.
 
     :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.DBCEncoder`), ``"MlpPolicy"`` (state vectors),
         ``"MultiInputPolicy"`` (Dict observations: images and vectors, e.g. pixels plus proprioception), or a class
@@ -102,8 +116,31 @@ class ObjectiveSAC(SAC):
     :param use_sde: gSDE exploration
     :param sde_sample_freq: gSDE noise resampling frequency
     :param use_sde_at_warmup: gSDE during warm-up
+    :param stats_window_size: rollout logging window
+    :param tensorboard_log: tensorboard log folder
+    :param policy_kwargs: policy keyword arguments (``net_arch``, ``features_extractor_kwargs``, ``log_std_bounds``, ...)
+    :param verbose: verbosity
+    :param seed: random seed
+    :param device: ``"cpu"``, ``"cuda"``, ``"auto"``
+    :param _init_setup_model: build the networks now
+
+    .. rubric:: Schedule
+
     :param encoder_tau: Polyak rate of the target encoder
     :param actor_update_freq: update the actor and entropy coefficient every this many gradient steps
+    :param initial_update_burst: extra gradient steps done once, in the first ``train()`` call (the first learning
+        step, after ``learning_starts`` random steps), on top of its ``gradient_steps``; the model remembers that it
+        has burst, across ``learn`` calls and save/load. The DBC authors' train.py does ``init_steps`` (1000) updates
+        at its first learning step and one per step after: ``learning_starts=1000, initial_update_burst=999``
+        reproduces that. Default 0 (off): 1000 updates of a pixel model are minutes on a CPU, a large share of a
+        short run spent on the first 1000 random transitions, and the default keeps SB3's schedule (one update per
+        step from the start), which every measured result here used
+
+    .. rubric:: Optimizer groups
+
+    One optimizer per group of :data:`~sb3_dbc.objective_sac.optimizers.OPTIMIZER_GROUPS`, each with its own
+    learning rate and Adam betas.
+
     :param actor_lr: actor learning rate (``None``: ``learning_rate``)
     :param critic_lr: critic (Q heads + encoder, TD loss) learning rate (``None``: ``learning_rate``)
     :param encoder_lr: encoder (auxiliary loss) learning rate (``None``: ``learning_rate``)
@@ -117,20 +154,22 @@ class ObjectiveSAC(SAC):
     :param ent_coef_betas: Adam betas of the entropy coefficient optimizer
     :param dynamics_weight_decay: weight decay of the objective's optimizer (the other optimizers take
         ``weight_decay`` from ``policy_kwargs['optimizer_kwargs']`` if given)
+
+    .. rubric:: Compute
+
     :param update_order: ``"fused"`` (one conv pass per batch) or ``"sequential"`` (the DBC authors' evaluation order)
     :param precision: ``"float32"``, ``"bf16"`` (the gradient step's convolutions and the latent heads' Linear in
         bfloat16; every other layer, the losses, weights and optimizer states in float32; refused where the device
         has no native bfloat16) or ``"auto"`` (bf16 where the device supports it, else float32); ``predict`` and
         evaluation always run in float32
-    :param stats_window_size: rollout logging window
-    :param tensorboard_log: tensorboard log folder
-    :param policy_kwargs: policy keyword arguments (``net_arch``, ``features_extractor_kwargs``, ``log_std_bounds``, ...)
-    :param verbose: verbosity
-    :param seed: random seed
-    :param device: ``"cpu"``, ``"cuda"``, ``"auto"``
-    :param _init_setup_model: build the networks now
+
+    .. rubric:: Objective
+
     :param objective: the auxiliary objective (not with a subclass that names its own)
     :param objective_kwargs: its keyword arguments
+
+    .. rubric:: Augmentation
+
     :param augmentation: an augmentation of the sampled batch's images, ``None`` (off) or a key of
         :data:`~sb3_dbc.common.augmentation.AUGMENTATIONS`: ``"shift"``, DrQ's random shift (Kostrikov et al. 2020:
         replicate-pad by ``pad`` pixels and crop back at a random integer offset, one per sample, shared by its
@@ -143,13 +182,8 @@ class ObjectiveSAC(SAC):
         target is the mean of the targets of K shifted copies of the next observations, the critic loss the sum of
         the losses of M shifted copies of the observations; the objective and the actor read the first copy.
         DrQ as published: K = M = 2 (``zoo_configs/drq.yml``); 1 and 1 (the default) is one augmented copy (RAD)
-    :param initial_update_burst: extra gradient steps done once, in the first ``train()`` call (the first learning
-        step, after ``learning_starts`` random steps), on top of its ``gradient_steps``; the model remembers that it
-        has burst, across ``learn`` calls and save/load. The DBC authors' train.py does ``init_steps`` (1000) updates
-        at its first learning step and one per step after: ``learning_starts=1000, initial_update_burst=999``
-        reproduces that. Default 0 (off): 1000 updates of a pixel model are minutes on a CPU, a large share of a
-        short run spent on the first 1000 random transitions, and the default keeps SB3's schedule (one update per
-        step from the start), which every measured result here used
+    :param method_options: a subclass's own keyword-only arguments (the options of the objective it names), passed
+        on by its ``__init__`` and kept as attributes; any other keyword is refused
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -185,8 +219,19 @@ class ObjectiveSAC(SAC):
         use_sde: bool = False,
         sde_sample_freq: int = -1,
         use_sde_at_warmup: bool = False,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+        *,
+        # Schedule
         encoder_tau: float = 0.05,
         actor_update_freq: int = 2,
+        initial_update_burst: int = 0,
+        # Optimizer groups
         actor_lr: float | Schedule | None = None,
         critic_lr: float | Schedule | None = None,
         encoder_lr: float | Schedule | None = None,
@@ -198,24 +243,18 @@ class ObjectiveSAC(SAC):
         dynamics_betas: tuple[float, float] = (0.9, 0.999),
         ent_coef_betas: tuple[float, float] = (0.5, 0.999),
         dynamics_weight_decay: float = 1e-7,
+        # Compute
         update_order: str = "fused",
         precision: str = "float32",
-        stats_window_size: int = 100,
-        tensorboard_log: str | None = None,
-        policy_kwargs: dict[str, Any] | None = None,
-        verbose: int = 0,
-        seed: int | None = None,
-        device: th.device | str = "auto",
-        _init_setup_model: bool = True,
+        # Objective
         objective: str | type[AuxiliaryObjective] | None = None,
         objective_kwargs: dict[str, Any] | None = None,
+        # Augmentation
         augmentation: str | None = None,
         augmentation_kwargs: dict[str, Any] | None = None,
-        initial_update_burst: int = 0,
-        **unknown: Any,
+        **method_options: Any,
     ):
-        if unknown:
-            refuse_unknown_arguments(type(self), unknown)
+        set_method_options(self, method_options)
         # tensorboard is an extra: say so now, not with SB3's AssertionError when learn() starts.
         require_tensorboard(tensorboard_log)
         # Saved with the model: which class saved it (load checks it), whether the zip holds the optimizer states
@@ -281,8 +320,12 @@ class ObjectiveSAC(SAC):
     # ------------------------------------------------------------------------------------------------------------
 
     def _objective_kwargs(self) -> dict[str, Any]:
-        """The objective's keyword arguments (a subclass builds them from its own arguments)."""
-        return dict(self.objective_kwargs)
+        """The objective's keyword arguments: ``objective_kwargs``, or a method's own options (the keyword-only
+        arguments of its ``__init__``, :func:`~sb3_dbc.objective_sac.arguments.method_option_names`); a method
+        whose options are not the objective's own (a renamed one, a value derived from another) overrides this."""
+        if self.objective_class is None:
+            return dict(self.objective_kwargs)
+        return {name: getattr(self, name) for name in method_option_names(type(self))}
 
     def _setup_model(self) -> None:
         if self.objective is None:
@@ -315,25 +358,6 @@ class ObjectiveSAC(SAC):
             self.policy_kwargs = user_policy_kwargs
         self._setup_optimizers()
 
-    def _augmented_keys(self) -> list[str | None]:
-        """What ``augmentation`` shifts: ``[None]`` (the observation) for image observations, the image keys of a
-        Dict observation (vector keys are never augmented), ``[]`` for anything else."""
-        space = self.observation_space
-        if isinstance(space, spaces.Dict):
-            return [
-                key for key, sub in space.spaces.items() if is_image_space(sub, check_channels=False, normalized_image=True)
-            ]
-        return [None] if is_image_space(space, check_channels=False, normalized_image=True) else []
-
-    def _augment(self, observations: PyTorchObs) -> PyTorchObs:
-        if not isinstance(observations, dict):
-            return augment(observations, self.augmentation, self.augmentation_kwargs)
-        keys = self._augmented_keys()  # each image key gets its own random shifts
-        return {
-            key: augment(value, self.augmentation, self.augmentation_kwargs) if key in keys else value
-            for key, value in observations.items()
-        }
-
     def _maybe_use_frame_stack_buffer(self) -> None:
         """Pick FrameStackReplayBuffer (each frame stored once) for the frame-stacked pixel envs of make_dmc_env."""
         if self.replay_buffer_class is not None or self.env is None or self.n_steps > 1 or self.optimize_memory_usage:
@@ -358,302 +382,18 @@ class ObjectiveSAC(SAC):
         self.replay_buffer_kwargs = {**detected, **self.replay_buffer_kwargs}
 
     def _setup_optimizers(self) -> None:
-        """One optimizer per network group, each with its own learning-rate schedule and betas."""
-        default = self.learning_rate
-        lrs = {
-            "actor": self.actor_lr,
-            "critic": self.critic_lr,
-            "encoder": self.encoder_lr,
-            "dynamics": self.dynamics_lr,
-            "ent_coef": self.ent_coef_lr,
-        }
-        self._lr_schedules = {group: FloatSchedule(default if lr is None else lr) for group, lr in lrs.items()}
-        # SB3's SAC reads lr_schedule at every update; kept to tell whether the user has replaced it since.
-        self._built_lr_schedule = self.lr_schedule
-        optimizer_class = self.policy.optimizer_class
-        takes_betas = "betas" in inspect.signature(optimizer_class).parameters
-
-        def make(group: str, params: list, **extra: Any) -> th.optim.Optimizer | None:
-            if not params:
-                return None
-            kwargs = {**self.policy.optimizer_kwargs, **extra}
-            if takes_betas:
-                kwargs["betas"] = tuple(getattr(self, f"{group}_betas"))
-            lr = self._lr_schedules[group](1)
-            if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & set(kwargs):
-                # The same Adam update in one fused kernel per tensor (about 3x faster on CPU); older torch
-                # versions support it on CUDA only and refuse it elsewhere, then the default implementation runs.
-                try:
-                    return optimizer_class(params, lr=lr, fused=True, **kwargs)
-                except RuntimeError:
-                    pass
-            return optimizer_class(params, lr=lr, **kwargs)
-
-        self.actor.optimizer = make("actor", self.policy.actor_parameters())  # type: ignore[assignment]
-        self.critic.optimizer = make("critic", list(self.critic.parameters()))  # type: ignore[assignment]
-        self.policy.encoder_optimizer = make("encoder", list(self.policy.encoder.parameters()))
-        self.policy.aux_optimizer = make(
-            "dynamics", list(self.policy.aux_objective.parameters()), weight_decay=self.dynamics_weight_decay
-        )
-        if self.ent_coef_optimizer is not None:
-            # SB3 optimizes log(alpha) with Adam; only the learning rate and betas change.
-            self.ent_coef_optimizer = th.optim.Adam(
-                [self.log_ent_coef], lr=self._lr_schedules["ent_coef"](1), betas=tuple(self.ent_coef_betas)
-            )
+        """One optimizer per group of :data:`~sb3_dbc.objective_sac.optimizers.OPTIMIZER_GROUPS`."""
+        build_optimizers(self)
 
     def _optimizers(self) -> dict[str, th.optim.Optimizer]:
-        optimizers = {
-            "actor": self.actor.optimizer,
-            "critic": self.critic.optimizer,
-            "encoder": self.policy.encoder_optimizer,
-            "dynamics": self.policy.aux_optimizer,
-            "ent_coef": self.ent_coef_optimizer,
-        }
-        return {group: opt for group, opt in optimizers.items() if opt is not None}
-
-    def _group_schedules(self) -> dict[str, Schedule]:
-        """Each optimizer group's learning-rate schedule: its own (``<group>_lr``) or ``learning_rate``'s, fixed at
-        construction, unless ``model.lr_schedule`` was replaced since (as SB3's SAC allows): then the replacement
-        drives every training group without a learning rate of its own (``ent_coef`` keeps ``ent_coef_lr``)."""
-        if self.lr_schedule is self._built_lr_schedule:
-            return self._lr_schedules
-        groups = ("actor", "critic", "encoder", "dynamics") if self.objective.trains_encoder else ("actor", "critic")
-        follows = [group for group in groups if getattr(self, f"{group}_lr") is None]
-        if not follows:
-            own = ", ".join(f"{group}_lr={getattr(self, f'{group}_lr')!r}" for group in groups)
-            raise ValueError(
-                f"model.lr_schedule was replaced after construction, but it would drive no optimizer: every network "
-                f"has its own learning rate ({own}). Give the schedule at construction instead, as learning_rate= "
-                "(with those left out) or as the per-network *_lr arguments"
-            )
-        return {**self._lr_schedules, **{group: self.lr_schedule for group in follows}}
+        return model_optimizers(self)
 
     def _update_learning_rates(self) -> None:
         progress = self._current_progress_remaining
-        schedules = self._group_schedules()
+        schedules = group_schedules(self)
         self.logger.record("train/learning_rate", self.lr_schedule(progress))
         for group, optimizer in self._optimizers().items():
             update_learning_rate(optimizer, schedules[group](progress))
-
-    # ------------------------------------------------------------------------------------------------------------
-    # Training
-    # ------------------------------------------------------------------------------------------------------------
-
-    def train(self, gradient_steps: int, batch_size: int = 64) -> None:
-        self.policy.set_training_mode(True)
-        self._update_learning_rates()
-        logs: dict[str, list[th.Tensor]] = defaultdict(list)
-        self._input_dtype = th.bfloat16 if uses_bf16(self.precision, self.device) else th.float32
-        if not self._initial_burst_done:
-            # The authors' burst of updates at the first learning step (initial_update_burst, once per model).
-            gradient_steps += self.initial_update_burst
-            self._initial_burst_done = True
-        for _ in range(gradient_steps):
-            replay_data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
-            for key, value in self._gradient_step(replay_data).items():
-                logs[key].append(value)
-            self._n_updates += 1  # the global counter behind the actor and target schedules
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, values in logs.items():  # one device sync per key and train() call
-            self.logger.record(f"train/{key}", th.stack(values).mean().item())
-
-    def _gradient_step(self, data: ReplayBufferSamples) -> dict[str, th.Tensor]:
-        step = self._n_updates
-        discounts = data.discounts if data.discounts is not None else self.gamma
-        if self.use_sde:
-            self.actor.reset_noise()
-        ent_coef = th.exp(self.log_ent_coef.detach()) if self.ent_coef_optimizer is not None else self.ent_coef_tensor
-        encoder = self.policy.encoder
-        q_copies, target_copies = self._augmented_copies()
-        observations, next_observations = data.observations, data.next_observations
-        if self.augmentation is not None:
-            # On the raw (uint8) images: integer shifts are exact there, and a quarter of float32's memory traffic.
-            # The first copy of each is drawn first, so one copy of each draws the random shifts it always did.
-            obs_copies = [self._augment(observations)]
-            next_copies = [self._augment(next_observations)]
-            obs_copies += [self._augment(observations) for _ in range(q_copies - 1)]
-            next_copies += [self._augment(next_observations) for _ in range(target_copies - 1)]
-            observations, next_observations = _concat(obs_copies), _concat(next_copies)
-        batch_size = data.actions.shape[0]
-        # All copies go through each conv pass together (one batch of M * B, one of K * B).
-        all_obs = self.policy.preprocess(observations, self._input_dtype)
-        all_next_obs = self.policy.preprocess(next_observations, self._input_dtype)
-        # The objective and the actor read the first copy (DrQ's actor reads its first augmented observation).
-        obs, next_obs = _first(all_obs, batch_size, q_copies), _first(all_next_obs, batch_size, target_copies)
-
-        # Encode next observations without gradient: the online trunk (the actor's next action, the transition
-        # target) and the target encoder (the target Q heads).
-        with th.no_grad():
-            all_next_h = self._trunk(encoder, all_next_obs)
-            target = self.policy.target_encoder
-            all_target_next_z = target.head(self._trunk(target, all_next_obs))
-            target_q = self._soft_td_target(data, all_next_h, all_target_next_z, ent_coef, discounts, target_copies)
-        # With gradient: the only conv pass over the observations in "fused" order.
-        all_h = self._trunk(encoder, all_obs)  # (M * B, trunk_dim)
-        all_z = encoder.head(all_h)
-        critic_loss = self._critic_loss(all_z, data.actions, target_q, q_copies)
-        h, z = _first(all_h, batch_size, q_copies), _first(all_z, batch_size, q_copies)
-        next_h = _first(all_next_h, batch_size, target_copies)
-        target_next_z = _first(all_target_next_z, batch_size, target_copies)
-
-        if self.update_order == "fused":
-            with th.no_grad():
-                next_z = encoder.head(next_h)
-            aux = self._objective_step(self._latent_batch(data, obs, z, next_z, target_next_z, discounts))
-            self._critic_and_encoder_steps(critic_loss, aux["loss"])
-        else:
-            self._step(critic_loss, [self.critic.optimizer])
-            # The authors re-encode after the critic step: obs with gradient, next_obs as the transition target.
-            h = self._trunk(encoder, obs)
-            with th.no_grad():
-                next_z = encoder.head(self._trunk(encoder, next_obs))
-            z_after = encoder.head(h)
-            aux = self._objective_step(self._latent_batch(data, obs, z_after, next_z, target_next_z, discounts))
-            self._step(aux["loss"], [self.policy.encoder_optimizer, self.policy.aux_optimizer])
-
-        metrics = {key: value for key, value in aux.items() if key != "loss"}
-        metrics.update(critic_loss=critic_loss.detach(), ent_coef=ent_coef.detach().reshape(()))
-        metrics["latent_norm"] = z.detach().abs().sum(dim=1).mean()
-
-        if step % self.actor_update_freq == 0:
-            if self.update_order == "sequential":
-                with th.no_grad():
-                    h = self._trunk(encoder, obs)  # the authors' actor sees the convs after the encoder step
-            metrics.update(self._update_actor_and_alpha(h.detach()))
-        if step % self.target_update_interval == 0:
-            self._update_targets()
-        return metrics
-
-    def _augmented_copies(self) -> tuple[int, int]:
-        """DrQ's M and K: augmented copies of the observations (critic loss) and next observations (TD target)."""
-        if self.augmentation is None:
-            return 1, 1
-        # .get: a model saved before these options existed used one copy of each.
-        return self.augmentation_kwargs.get("q_copies", 1), self.augmentation_kwargs.get("target_copies", 1)
-
-    # --- Critic ---
-
-    def _soft_td_target(
-        self,
-        data: ReplayBufferSamples,
-        next_h: th.Tensor,
-        target_next_z: th.Tensor,
-        ent_coef: th.Tensor,
-        discounts,
-        copies: int = 1,
-    ) -> th.Tensor:
-        """``r + (1 - done) * gamma * (min_k Qbar_k(zbar', a') - alpha * log pi(a' | s'))``, ``a' ~ pi(s')``; with
-        ``copies`` (K) augmented copies of the next observations stacked in ``next_h``, the mean of their K targets
-        (DrQ's target averaging)."""
-        next_actions, next_log_prob = self.actor.action_log_prob_from_trunk(next_h)
-        next_q = self.policy.q_values(self.critic_target, target_next_z, next_actions).min(dim=1, keepdim=True).values
-        next_q = next_q - ent_coef * next_log_prob.reshape(-1, 1)
-        if copies > 1:
-            # The mean of the K targets r + (1 - done) gamma V_k is r + (1 - done) gamma mean_k V_k.
-            next_q = next_q.reshape(copies, -1, 1).mean(dim=0)
-        return data.rewards + (1 - data.dones) * discounts * next_q
-
-    def _critic_loss(self, z: th.Tensor, actions: th.Tensor, target_q: th.Tensor, copies: int = 1) -> th.Tensor:
-        """SB3's 0.5 * sum of the Q heads' MSEs (the authors sum without 0.5: a constant factor that Adam removes);
-        with ``copies`` (M) augmented copies of the observations stacked in ``z``, the sum of their M losses against
-        the one target (DrQ's critic loss)."""
-        if copies > 1:
-            actions, target_q = actions.repeat(copies, 1), target_q.repeat(copies, 1)
-        current_q = self.policy.q_values(self.critic, z, actions)  # (M * B, n_critics)
-        loss = 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))
-        # The MSE over M * B rows is the mean of the M copies' MSEs: M times it is their sum.
-        return loss * copies if copies > 1 else loss  # type: ignore[return-value]
-
-    def _trunk(self, encoder: Any, observations: th.Tensor) -> th.Tensor:
-        """The conv trunk's features. With ``precision="bf16"`` the convolutions (most of an update's arithmetic) run
-        under bfloat16 autocast and the features stay bfloat16: the latent heads run their wide Linear in bfloat16
-        and everything after it (LayerNorm, MLPs, objectives, losses) in float32."""
-        if self._input_dtype == th.float32:
-            return encoder.trunk(observations)
-        with autocast(self.device, True):
-            return encoder.trunk(observations)
-
-    def _objective_step(self, batch: LatentBatch) -> dict[str, th.Tensor]:
-        """The objective's losses; under ``precision="bf16"``, its forward runs under bfloat16 autocast only if the
-        objective allows it (``bf16_autocast``, e.g. the reconstruction decoder's deconvolutions)."""
-        objective = self.policy.aux_objective
-        if self._input_dtype == th.float32 or not objective.bf16_autocast:
-            return objective(batch)
-        with autocast(self.device, True):
-            return objective(batch)
-
-    def _latent_batch(self, data, obs, z, next_z, target_next_z, discounts) -> LatentBatch:
-        return LatentBatch(z, next_z, target_next_z, data.actions, data.rewards, data.dones, discounts, observations=obs)
-
-    @staticmethod
-    def _step(loss: th.Tensor, optimizers: list[th.optim.Optimizer | None]) -> None:
-        if not loss.requires_grad:
-            return  # a constant loss (no auxiliary objective, update_order="sequential"): nothing to step
-        active = [opt for opt in optimizers if opt is not None]
-        for opt in active:
-            opt.zero_grad()
-        loss.backward()
-        for opt in active:
-            opt.step()
-
-    def _critic_and_encoder_steps(self, critic_loss: th.Tensor, aux_loss: th.Tensor) -> None:
-        """Both gradients from one forward pass, kept apart: the critic optimizer steps the Q heads and encoder with
-        the TD gradient, then the encoder and dynamics optimizers step with the auxiliary gradient (skipped when the
-        auxiliary loss carries no gradient)."""
-        if not aux_loss.requires_grad:
-            # A constant auxiliary loss has no gradient: only the critic (Q heads and encoder) learns.
-            self._step(critic_loss, [self.critic.optimizer])
-            return
-        encoder_params = list(self.policy.encoder.parameters())
-        optimizers = [self.critic.optimizer, self.policy.encoder_optimizer, self.policy.aux_optimizer]
-        for opt in optimizers:
-            if opt is not None:
-                opt.zero_grad()
-        aux_loss.backward(retain_graph=True)
-        aux_grads = [p.grad for p in encoder_params]
-        for p in encoder_params:
-            p.grad = None
-        critic_loss.backward()
-        self.critic.optimizer.step()
-        for p, grad in zip(encoder_params, aux_grads, strict=True):
-            p.grad = grad
-        self.policy.encoder_optimizer.step()
-        if self.policy.aux_optimizer is not None:
-            self.policy.aux_optimizer.step()
-
-    # --- Actor and entropy coefficient ---
-
-    def _update_actor_and_alpha(self, h: th.Tensor) -> dict[str, th.Tensor]:
-        """SAC's actor and temperature losses on detached trunk features ``h`` (the encoder gets no gradient)."""
-        ent_coef = th.exp(self.log_ent_coef.detach()) if self.ent_coef_optimizer is not None else self.ent_coef_tensor
-        actions_pi, log_prob = self.actor.action_log_prob_from_trunk(h)
-        log_prob = log_prob.reshape(-1, 1)
-        with th.no_grad():
-            z = self.policy.encoder.head(h)  # the critic's latent, as in critic(obs, pi, detach_encoder=True)
-        # Gradient to the actions only: the critic's weights need none here.
-        self.critic.requires_grad_(False)
-        try:
-            min_q = self.policy.q_values(self.critic, z, actions_pi).min(dim=1, keepdim=True).values
-        finally:
-            self.critic.requires_grad_(True)
-        actor_loss = (ent_coef * log_prob - min_q).mean()
-        self._step(actor_loss, [self.actor.optimizer])
-        metrics = {"actor_loss": actor_loss.detach()}
-        if self.ent_coef_optimizer is not None:
-            ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()  # type: ignore[operator]
-            self._step(ent_coef_loss, [self.ent_coef_optimizer])
-            metrics["ent_coef_loss"] = ent_coef_loss.detach()
-        return metrics
-
-    # --- Targets ---
-
-    def _update_targets(self) -> None:
-        q_heads = [p for name, p in self.critic.named_parameters() if not name.startswith("features_extractor.")]
-        q_heads_target = [p for name, p in self.critic_target.named_parameters() if not name.startswith("features_extractor.")]
-        polyak_update(q_heads, q_heads_target, self.tau)
-        polyak_update(self.policy.encoder.parameters(), self.policy.target_encoder.parameters(), self.encoder_tau)
-        polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
-        self.policy.aux_objective.update_targets()  # the objective's own targets, if it has any
 
     # ------------------------------------------------------------------------------------------------------------
     # Learning and saving
@@ -793,28 +533,8 @@ class ObjectiveSAC(SAC):
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, torch_variables = super()._get_torch_save_params()
-        state_dicts.append("policy.encoder_optimizer")
-        if self.policy.aux_optimizer is not None:
-            state_dicts.append("policy.aux_optimizer")
+        state_dicts = saved_optimizer_states(self, state_dicts)
         if not self._optimizers_saved:
             # save(include_optimizers=False), or loading a zip written so: the networks and variables only.
             state_dicts = [name for name in state_dicts if not isinstance(recursive_getattr(self, name), th.optim.Optimizer)]
         return state_dicts, torch_variables
-
-
-def _concat(copies: list[PyTorchObs]) -> PyTorchObs:
-    """Augmented copies of one batch stacked along the batch axis (each key of a Dict batch on its own)."""
-    if len(copies) == 1:
-        return copies[0]
-    if isinstance(copies[0], dict):
-        return {key: th.cat([copy[key] for copy in copies]) for key in copies[0]}  # type: ignore[index]
-    return th.cat(copies)  # type: ignore[arg-type]
-
-
-def _first(stacked: Any, batch_size: int, copies: int) -> Any:
-    """The first copy of a batch of ``copies`` stacked copies (a tensor or a Dict of them); itself for one copy."""
-    if copies == 1:
-        return stacked
-    if isinstance(stacked, dict):
-        return {key: value[:batch_size] for key, value in stacked.items()}
-    return stacked[:batch_size]

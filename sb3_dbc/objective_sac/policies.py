@@ -142,12 +142,13 @@ class DBCPolicy(SACPolicy):
     - ``critic_target`` has its own encoder copy (the target encoder), updated by Polyak averaging.
     - ``aux_objective`` (e.g. dynamics model + reward decoder) lives here so the policy's state dict holds it.
 
-    Optimizers built here use ``lr_schedule(1)`` and ``optimizer_kwargs``; :class:`~sb3_dbc.ObjectiveSAC` replaces them
-    with its per-network learning rates and betas.
+    The policy builds no optimizer: :class:`~sb3_dbc.ObjectiveSAC` builds one per group of
+    :data:`~sb3_dbc.objective_sac.optimizers.OPTIMIZER_GROUPS` (``optimizer_class`` and ``optimizer_kwargs`` are
+    read there), and keeps the encoder's and the objective's here (``encoder_optimizer``, ``aux_optimizer``).
 
     :param observation_space: observation space
     :param action_space: action space (Box)
-    :param lr_schedule: learning-rate schedule
+    :param lr_schedule: learning-rate schedule (SB3's signature; the optimizers are ObjectiveSAC's)
     :param net_arch: hidden sizes of the actor and critic MLPs (a list, or ``dict(pi=[...], qf=[...])``);
         ``[1024, 1024]`` as in the authors' run scripts
     :param activation_fn: activation of the MLPs
@@ -264,14 +265,10 @@ class DBCPolicy(SACPolicy):
         self.aux_objective = self.aux_objective_class(
             encoder.features_dim, self.action_space, observation_space=self.observation_space, **self.aux_objective_kwargs
         )
-
-        def make_optimizer(params: list[nn.Parameter]) -> th.optim.Optimizer | None:
-            return self.optimizer_class(params, lr=lr_schedule(1), **self.optimizer_kwargs) if params else None
-
-        self.actor.optimizer = make_optimizer(self.actor_parameters())  # type: ignore[assignment]
-        self.critic.optimizer = make_optimizer(list(self.critic.parameters()))  # type: ignore[assignment]
-        self.encoder_optimizer = make_optimizer(list(self.encoder.parameters()))
-        self.aux_optimizer = make_optimizer(list(self.aux_objective.parameters()))
+        # The optimizers (these two, actor.optimizer and critic.optimizer) are ObjectiveSAC's, one per group of its
+        # table (sb3_dbc.objective_sac.optimizers.OPTIMIZER_GROUPS), each with its own learning rate and betas.
+        self.encoder_optimizer: th.optim.Optimizer | None = None
+        self.aux_optimizer: th.optim.Optimizer | None = None
 
     @property
     def encoder(self) -> SplitFeaturesExtractor:

@@ -123,8 +123,8 @@ def check_saved_class(cls: type, data: dict[str, Any], path: Any, policy_base: t
     """Refuse a zip that ``cls`` cannot rebuild: one saved by another algorithm, or by a sibling method.
 
     ``cls`` loads a zip saved by ``cls`` itself or by a class it derives from that trains the same objective (a user's
-    subclass of DBCSAC loads DBCSAC zips). Zips saved before the saved class was recorded, or by a class that cannot
-    be imported here, are told apart by their policy (an sb3-dbc :class:`DBCPolicy` or not) and their objective.
+    subclass of DBCSAC loads DBCSAC zips). Zips that name no saving class, or one that cannot be imported here, are
+    told apart by their policy (an sb3-dbc :class:`DBCPolicy` or not) and their objective.
 
     :param cls: the class whose ``load`` was called
     :param data: the zip's raw ``data`` JSON (:func:`read_saved_data`)
@@ -143,8 +143,8 @@ def check_saved_class(cls: type, data: dict[str, Any], path: Any, policy_base: t
             name = saved_class.__name__
             raise ValueError(f"{where} was saved by {name} ({saved}), not by {cls.__name__}: load it with {name}.load(...)")
         return
-    # Saved before the class was recorded, or by a class not importable here (a script's own subclass): the
-    # policy and the objective tell what can be loaded.
+    # No saving class named, or one not importable here (a script's own subclass): the policy and the objective
+    # tell what can be loaded.
     policy_entry = data.get("policy_class")
     if not isinstance(policy_entry, dict):
         raise ValueError(f"Cannot load {where}: its data has no policy class; it is not a model zip written by save()")
