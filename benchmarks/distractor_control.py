@@ -14,9 +14,7 @@ the final return per (setting, method), each method's ratio to SAC (the same enc
 and each method's return under a distractor as a fraction of its own distraction-free return.
 
 Methods: ``dbcsac``, ``dbcsac_c05`` (``bisim_discount=0.5``, the best bisimulation configuration of
-``benchmarks/invariance_study.py``; added after the first sweep: a rerun where the first sweep's run folders are
-kept trains only its 9 runs, a fresh clone trains all 36), ``sac`` and
-``reconstruction``.
+``benchmarks/invariance_study.py``), ``sac`` and ``reconstruction``.
 
 Run: ``python benchmarks/distractor_control.py`` (3 settings x 3 methods x 3 seeds x 4000 agent steps at 32x32:
 62 min measured on a 2-core machine with 2 workers, see docs/results.md); ``--quick`` for a smoke run. Results land in

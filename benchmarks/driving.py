@@ -61,16 +61,16 @@ Usage::
     python benchmarks/driving.py                      # the sweep: 3 seeds x (dbcsac, dbcsac_c05, sac, zero, random)
     python benchmarks/driving.py --publish            # the same, resuming, then copy the results to docs/results/
     python benchmarks/driving.py --summary-only       # no training: table and figure from the stored runs
+    python benchmarks/driving.py --ray auto           # the cells as Ray tasks on a cluster (docs/sweeps.md)
     python benchmarks/driving.py --quick              # smoke run: 1 seed x 300 steps, 4 episodes (about a minute)
     python benchmarks/driving.py --distractor ideal_gas --steps 20000 --output /tmp/driving_gas  # another setting
-    python benchmarks/driving.py --env-speed          # ms per step of the env vs a plain highway-env loop
+    python benchmarks/env_speed.py --family highway   # ms per step of the env vs a plain highway-env loop
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import statistics
 import time
 from dataclasses import asdict, dataclass, field
@@ -81,16 +81,10 @@ import numpy as np
 
 from sb3_dbc.common.checks import check_choice, check_int
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
-from sb3_dbc.experiments.sweep import (
-    CPU_MODEL_KWARGS,
-    METHOD_LABELS,
-    limit_threads,
-    load_result,
-    merge_kwargs,
-    restore_published,
-    run_sweep,
-    sweep_header,
-)
+from sb3_dbc.envs.distractor_registry import DISTRACTORS
+from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
+from sb3_dbc.experiments.sweep import CPU_MODEL_KWARGS, METHOD_LABELS, limit_threads, merge_kwargs, sweep_header
+from sb3_dbc.experiments.sweep import restore_published as restore_published  # the tests put published runs back with it
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "driving"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "driving"
@@ -131,7 +125,7 @@ class DrivingRunSpec:
     :param steps: agent steps of training (0 for the references).
     :param folder: the run's output folder.
     :param image_size: ``(height, width)`` of the frames.
-    :param distractor: the off-road background (``"none"``, ``"ideal_gas"``, ``"video"``).
+    :param distractor: the off-road background, a key of :data:`~sb3_dbc.envs.distractor_registry.DISTRACTOR_KINDS`.
     :param video_dir: with ``"video"``: a folder or glob of videos (``None``: the offline photo pans).
     :param model_kwargs: constructor arguments of the learner (over the sweep's ``CPU_MODEL_KWARGS`` and the method's).
     :param eval_episodes: episodes of the final evaluation.
@@ -487,58 +481,6 @@ def plot(results: list[dict[str, Any]], methods: list[str], path: Path) -> Path 
     )
 
 
-def env_speed(args: argparse.Namespace, rounds: int = 8, steps: int = 50) -> None:
-    """Print ms per agent step of our env for each distractor against a hand-written highway-env loop.
-
-    The peer ("highway-env EnvViewer") is what one would write with highway-env alone: ``HighwayEnvFast`` with
-    ``ContinuousAction``, the same 0.2 s agent step (policy 5 Hz, simulator 10 Hz), its default Kinematics
-    observation, and ``env.render()`` through its own viewer at the same image size, once per step. Blocks of
-    ``steps`` random steps run in a new random order every round; medians over rounds are printed, with the
-    median ratio to the peer's block of the same round.
-    """
-    from highway_env.envs.highway_env import HighwayEnvFast
-
-    from sb3_dbc import make_highway_env
-
-    height, width = args.image_size
-    peer = HighwayEnvFast(
-        config={
-            "action": {"type": "ContinuousAction"},
-            "policy_frequency": 5,
-            "simulation_frequency": 10,
-            "screen_width": width,
-            "screen_height": height,
-            "scaling": width / 60.0,
-        },
-        render_mode="rgb_array",
-    )
-    peer.reset(seed=0)
-    envs: dict[str, Any] = {"highway-env EnvViewer": peer}
-    for distractor in ("none", "ideal_gas", "video"):
-        envs[f"sb3_dbc {distractor}"] = make_highway_env(image_size=(height, width), seed=0, distractor=distractor)
-        envs[f"sb3_dbc {distractor}"].reset()
-    rng = np.random.default_rng(0)
-    times: dict[str, list[float]] = {name: [] for name in envs}
-    for _ in range(rounds):
-        for name in rng.permutation(list(envs)):
-            env = envs[name]
-            start = time.perf_counter()
-            for _ in range(steps):
-                _, _, terminated, truncated, _ = env.step(rng.uniform(-0.2, 0.2, size=2).astype(np.float32))
-                if env is peer:
-                    env.render()
-                if terminated or truncated:
-                    env.reset()
-            times[name].append((time.perf_counter() - start) / steps)
-    peer_times = times["highway-env EnvViewer"]
-    print(f"ms per agent step (0.2 s of traffic), {height}x{width}, median of {rounds} rounds of {steps} steps:")
-    for name, values in times.items():
-        ratio = statistics.median(v / p for v, p in zip(values, peer_times, strict=True))
-        print(f"  {name:>22}: {1e3 * statistics.median(values):6.2f} ms  (x{ratio:.2f} the peer)")
-    for env in envs.values():
-        env.close()
-
-
 def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
@@ -553,13 +495,9 @@ def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--eval-envs", type=int, default=10, help="envs driven side by side (batched policy calls)")
     parser.add_argument("--curve-freq", type=int, default=2500, help="agent steps between curve evaluations (0: none)")
     parser.add_argument("--curve-episodes", type=int, default=10, help="episodes per curve evaluation (default 10)")
-    parser.add_argument("--distractor", default="video", choices=["none", "ideal_gas", "video"])
+    parser.add_argument("--distractor", default="video", choices=DISTRACTORS)
     parser.add_argument("--video-dir", default=None, help='with --distractor video: your videos (e.g. Kinetics "driving_car")')
-    parser.add_argument("--workers", type=int, default=2, help="runs at once (one torch thread each; default 2)")
-    parser.add_argument("--output", default=str(OUTPUT), help=f"run folders and summary (default {OUTPUT}); reruns resume")
-    parser.add_argument("--summary-only", action="store_true", help="no training: summarise the stored runs")
-    parser.add_argument("--publish", action="store_true", help=f"copy the runs, summary and figure to {PUBLISHED}")
-    parser.add_argument("--env-speed", action="store_true", help="only time the env against plain highway-env, then exit")
+    add_sweep_arguments(parser, output=OUTPUT, published=PUBLISHED)
     parser.add_argument(
         "--quick",
         action="store_true",
@@ -579,41 +517,24 @@ def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_arguments(argv)
-    if args.env_speed:
-        env_speed(args)
-        return
     limit_threads()
-    start = time.perf_counter()
-    specs = make_specs(args)
-    if Path(args.output).resolve() == OUTPUT.resolve():  # the committed runs belong to the default folder only
-        restored = restore_published(specs, PUBLISHED / "runs", run_name)
-        print(f"{restored} runs restored from {PUBLISHED / 'runs'}")
-    if args.summary_only:
-        results = [result for result in (load_result(spec) for spec in specs) if result is not None]
-    else:
-        results = run_sweep(specs, args.workers, report, run=train_driving_run)
+    # The committed runs belong to the default folder only.
+    restore = Path(args.output).resolve() == OUTPUT.resolve()
+    grid = BenchmarkGrid(make_specs(args), report, run=train_driving_run, published_runs=PUBLISHED / "runs", restore=restore)
+    results, wall = collect_results(grid, args)
     if not results:
         print("no stored runs to summarise")
         return
-    wall = None if args.summary_only else (time.perf_counter() - start) / 60
-    header = sweep_header(results, len(specs), args.workers, wall)
+    header = sweep_header(results, len(grid.specs), args.workers, wall)
     text, summary = summarize(results, args, header)
     print(text)
     output = Path(args.output)
-    output.mkdir(parents=True, exist_ok=True)
-    (output / "summary.md").write_text(text + "\n")
-    (output / "summary.json").write_text(json.dumps({"args": vars(args), "summary": summary}, indent=2))
+    files = write_summary(output, text, {"args": vars(args), "summary": summary})
     figure = plot(results, args.methods, output / "driving_curves.png")
     if figure is not None:
         print(f"figure: {figure}")
     if args.publish:
-        runs_out = PUBLISHED / "runs"
-        runs_out.mkdir(parents=True, exist_ok=True)
-        for result in results:
-            (runs_out / f"{Path(result['spec']['folder']).name}.json").write_text(json.dumps(result))
-        for path in [output / "summary.md", output / "summary.json", *([figure] if figure else [])]:
-            shutil.copy(path, PUBLISHED / path.name)
-        print(f"published to {PUBLISHED}")
+        publish(results, grid, PUBLISHED, [*files, *([figure] if figure else [])], indent=None)
 
 
 if __name__ == "__main__":

@@ -1,6 +1,9 @@
-"""Milliseconds per agent step: plain dm-control versus sb3_dbc envs with each distractor.
+"""Milliseconds per agent step: sb3_dbc envs with each distractor versus a hand-written loop of the same simulator.
 
-The peer ("plain dm-control") is what a hand-written pixel loop does: ``action_repeat`` calls of
+Two env families (``--family``): ``dmc`` (the default, :func:`sb3_dbc.make_dmc_env` against plain dm-control) and
+``highway`` (:func:`sb3_dbc.make_highway_env` against plain highway-env, see "Highway" below).
+
+The dm-control peer ("plain dm-control") is what a hand-written pixel loop does: ``action_repeat`` calls of
 ``dm_control`` ``env.step`` and one ``physics.render(H, W, camera_id=0)`` per agent step. Our
 envs do the same physics steps and one RGB render per agent step, plus, with a distractor, one
 segmentation render and the compositing, and the frame stack. A second, stricter peer keeps one
@@ -26,11 +29,19 @@ step at scale 1e-6 (the stock view, so the "none" render), and the colour and ca
 ``step`` and ``info`` per agent step, no render) against the "none" step. The "camera" row (scale 0.3) has no
 verdict: the gap between it and "camera_1e-6" is the render of the moved views.
 
+Highway (``--family highway``, needs highway-env): the peer ("highway-env EnvViewer") is what one would write with
+highway-env alone: ``HighwayEnvFast`` with ``ContinuousAction``, the same 0.2 s agent step (policy 5 Hz, simulator
+10 Hz), its default Kinematics observation, and ``env.render()`` through its own viewer at the same image size, once
+per step. Ours is ``make_highway_env`` with each distractor kind, at ``--image-size H W`` (default 48 96, the
+driving benchmark's). The same interleaved blocks of random actions (``[-0.2, 0.2]``, so that few episodes end early)
+and medians; no target.
+
 Usage::
 
     python benchmarks/env_speed.py                  # cheetah-run, 84x84, 12 rounds of 50 steps
     python benchmarks/env_speed.py --domain walker --task walk --steps 100 --rounds 20
     python benchmarks/env_speed.py --quick          # a smoke run: 3 rounds of 10 steps, "fast" only
+    python benchmarks/env_speed.py --family highway # the highway env vs plain highway-env, 48x96
 """
 
 from __future__ import annotations
@@ -39,7 +50,8 @@ import argparse
 import os
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -48,9 +60,11 @@ from dm_control import suite  # noqa: E402
 from dm_control.mujoco.engine import Camera  # noqa: E402
 
 from sb3_dbc import make_dmc_env  # noqa: E402
+from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, DISTRACTORS  # noqa: E402
 from sb3_dbc.envs.scene_axes import SceneDistraction  # noqa: E402
 
-DISTRACTORS = ("none", "ideal_gas", "video")
+FAMILIES = ("dmc", "highway")
+HIGHWAY_PEER = "highway-env EnvViewer"
 QUALITIES = ("default", "fast")
 #: The colour / camera axes and the presets, as make_dmc_env keyword arguments.
 AXES = {
@@ -167,21 +181,97 @@ def _target(name: str, peer_name: str, ratio: float, vs_none: list[float]) -> st
     return ""
 
 
-def main() -> None:
+def highway_speed(image_size: tuple[int, int], rounds: int, steps: int, seed: int = 0) -> dict[str, list[float]]:
+    """Seconds per agent step of the plain highway-env loop (:data:`HIGHWAY_PEER`) and of ``make_highway_env`` with
+    each distractor kind (``"sb3_dbc <kind>"``), one value per round: blocks of ``steps`` random steps, in a new
+    random order every round."""
+    from highway_env.envs.highway_env import HighwayEnvFast
+
+    from sb3_dbc import make_highway_env
+
+    height, width = image_size
+    peer = HighwayEnvFast(
+        config={
+            "action": {"type": "ContinuousAction"},
+            "policy_frequency": 5,
+            "simulation_frequency": 10,
+            "screen_width": width,
+            "screen_height": height,
+            "scaling": width / 60.0,
+        },
+        render_mode="rgb_array",
+    )
+    peer.reset(seed=seed)
+    envs: dict[str, Any] = {HIGHWAY_PEER: peer}
+    for distractor in DISTRACTORS:
+        envs[f"sb3_dbc {distractor}"] = make_highway_env(image_size=(height, width), seed=seed, distractor=distractor)
+        envs[f"sb3_dbc {distractor}"].reset()
+    rng = np.random.default_rng(seed)
+    times: dict[str, list[float]] = {name: [] for name in envs}
+    try:
+        for _ in range(rounds):
+            for name in rng.permutation(list(envs)):
+                env = envs[name]
+                start = time.perf_counter()
+                for _ in range(steps):
+                    _, _, terminated, truncated, _ = env.step(rng.uniform(-0.2, 0.2, size=2).astype(np.float32))
+                    if env is peer:
+                        env.render()
+                    if terminated or truncated:
+                        env.reset()
+                times[name].append((time.perf_counter() - start) / steps)
+    finally:
+        for env in envs.values():
+            env.close()
+    return times
+
+
+def print_highway_speed(times: dict[str, list[float]], image_size: Sequence[int], steps: int) -> None:
+    """The medians over rounds of :func:`highway_speed`'s times, with the median ratio to the peer's same round."""
+    peer_times = times[HIGHWAY_PEER]
+    height, width = image_size
+    print(f"ms per agent step (0.2 s of traffic), {height}x{width}, median of {len(peer_times)} rounds of {steps} steps:")
+    for name, values in times.items():
+        ratio = statistics.median(v / p for v, p in zip(values, peer_times, strict=True))
+        print(f"  {name:>22}: {1e3 * statistics.median(values):6.2f} ms  (x{ratio:.2f} the peer)")
+
+
+def parse_arguments(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--family", default="dmc", choices=FAMILIES, help="dmc (default) or highway")
     parser.add_argument("--domain", default="cheetah")
     parser.add_argument("--task", default="run")
-    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument(
+        "--image-size", type=int, nargs="+", default=None, help="dmc: one side (default 84); highway: H W (default 48 96)"
+    )
     parser.add_argument("--action-repeat", type=int, default=2)
     parser.add_argument("--steps", type=int, default=50, help="agent steps per configuration and round")
     parser.add_argument("--rounds", type=int, default=12)
-    parser.add_argument("--video-dir", default=None, help="video files for 'video' (default: offline photo pans)")
+    parser.add_argument("--video-dir", default=None, help="dmc: video files for 'video' (default: offline photo pans)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true", help="3 rounds of 10 steps, 'fast' quality only (a smoke run)")
-    args = parser.parse_args()
-    qualities = ("fast",) if args.quick else QUALITIES
+    args = parser.parse_args(argv)
+    if args.family == "dmc":
+        args.image_size = 84 if args.image_size is None else args.image_size
+        if isinstance(args.image_size, list):
+            if len(args.image_size) != 1:
+                parser.error(f"--image-size takes one side with --family dmc, got {args.image_size}")
+            args.image_size = args.image_size[0]
+    else:
+        args.image_size = (48, 96) if args.image_size is None else tuple(args.image_size)
+        if len(args.image_size) != 2:
+            parser.error(f"--image-size takes H W with --family highway, got {list(args.image_size)}")
     if args.quick:
         args.steps, args.rounds = 10, 3
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    args = parse_arguments(argv)
+    if args.family == "highway":
+        print_highway_speed(highway_speed(args.image_size, args.rounds, args.steps, args.seed), args.image_size, args.steps)
+        return
+    qualities = ("fast",) if args.quick else QUALITIES
 
     common = (args.domain, args.task, args.image_size, args.action_repeat, args.seed)
     timers: dict[str, Callable[[int], float]] = {
@@ -191,7 +281,7 @@ def main() -> None:
     videos = {"video_dir": args.video_dir} if args.video_dir else {}
     for quality in qualities:
         for distractor in DISTRACTORS:
-            extra = videos if distractor == "video" else {}
+            extra = videos if DISTRACTOR_KINDS[distractor].takes_video_files else {}
             timers[f"{distractor:11s} {quality}"] = ours(*common, distractor=distractor, render_quality=quality, **extra)
         for axis, kwargs in AXES.items():
             extra = videos if "difficulty" in kwargs else {}

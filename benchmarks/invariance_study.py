@@ -38,9 +38,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import shutil
-import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -48,16 +45,8 @@ import numpy as np
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
 from sb3_dbc.envs import distractors
-from sb3_dbc.experiments.sweep import (
-    METHOD_LABELS,
-    METHODS,
-    RunSpec,
-    limit_threads,
-    load_result,
-    restore_published,
-    run_sweep,
-    sweep_header,
-)
+from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
+from sb3_dbc.experiments.sweep import METHOD_LABELS, METHODS, RunSpec, limit_threads, sweep_header
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "invariance_study"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "invariance_study"
@@ -521,11 +510,8 @@ def main() -> None:
     parser.add_argument("--image-size", type=int, default=32)
     parser.add_argument("--precision", default="bf16", choices=["float32", "bf16", "auto"])
     parser.add_argument("--final-episodes", type=int, default=10)
-    parser.add_argument("--workers", type=int, default=2, help="runs trained at once (one torch thread each)")
-    parser.add_argument("--output", default=str(OUTPUT), help=f"run folders and summary (default {OUTPUT})")
-    parser.add_argument("--summary-only", action="store_true", help="no training: summarise the stored runs")
-    parser.add_argument("--publish", action="store_true", help=f"copy the summary and figures to {PUBLISHED}")
     parser.add_argument("--quick", action="store_true", help="smoke run: one seed, 300 steps, two variants")
+    add_sweep_arguments(parser, output=OUTPUT, published=PUBLISHED)
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.steps, args.probe_freq, args.final_episodes = args.seeds[:1], 300, 100, 1
@@ -533,42 +519,25 @@ def main() -> None:
         args.output = str(Path(args.output) / "quick")
     output = Path(args.output)
     limit_threads()
-    start = time.perf_counter()
     probes = {task: build_probes(task, args.image_size, output / "probes") for task in args.tasks}
-    specs = make_specs(args, probes)
-    if not args.quick:
-        restored = restore_published(specs, PUBLISHED / "runs", lambda spec: run_name(asdict(spec)))
-        print(f"{restored} runs restored from {PUBLISHED / 'runs'}")
-    if args.summary_only:
-        results = [result for result in (load_result(spec) for spec in specs) if result is not None]
-    else:
-        results = run_sweep(specs, args.workers, report)
-    wall = None if args.summary_only else (time.perf_counter() - start) / 60
+    grid = BenchmarkGrid(make_specs(args, probes), report, published_runs=PUBLISHED / "runs", name=run_name)
+    grid.restore = not args.quick
+    results, wall = collect_results(grid, args)
     text, summary = summarize(results, probes, args)
-    header = sweep_header(results, len(specs), args.workers, wall)
+    header = sweep_header(results, len(grid.specs), args.workers, wall)
     text = f"{header}\n\n{text}"
     print(text)
-    suffix = steps_suffix(args.steps)
-    summary_md, summary_json = output / f"summary{suffix}.md", output / f"summary{suffix}.json"
-    summary_md.write_text(text + "\n")
-    summary_json.write_text(json.dumps({"args": vars(args), "summary": summary}, indent=2))
+    files = write_summary(output, text, {"args": vars(args), "summary": summary}, stem=f"summary{steps_suffix(args.steps)}")
     figures = plot(results, args, output) if results else []
     for figure in figures:
         print(f"figure: {figure}")
     if args.publish:
-        PUBLISHED.mkdir(parents=True, exist_ok=True)
         # Small per-run summaries (spec, returns, the invariance curve), so the grid can be extended elsewhere.
-        runs_out = PUBLISHED / "runs"
-        runs_out.mkdir(exist_ok=True)
-        for result in results:
-            (runs_out / f"{run_name(result['spec'])}.json").write_text(json.dumps(result, indent=1))
-        for path in [summary_md, summary_json, *figures]:
-            shutil.copy(path, PUBLISHED / path.name)
+        publish(results, grid, PUBLISHED, [*files, *figures])
         (PUBLISHED / "probes").mkdir(exist_ok=True)
         for task, info in probes.items():
             public = {key: value for key, value in info.items() if key != "paths"}  # no machine-specific paths
             (PUBLISHED / "probes" / f"{task}_{args.image_size}px.json").write_text(json.dumps(public, indent=2))
-        print(f"published to {PUBLISHED}")
 
 
 if __name__ == "__main__":

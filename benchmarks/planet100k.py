@@ -27,15 +27,13 @@ learning curves.
 
 Run: ``python benchmarks/planet100k.py`` (cartpole-swingup, no distractor, DrQ and DBCSAC, 3 seeds, 2 runs at a time
 with one torch thread each); ``--settings video --methods drq sac dbcsac dbcsac_c05_shift`` for the natural-video
-step; ``--summary-only`` to rebuild the summary; ``--quick`` for a smoke run (32 px, a few hundred steps).
+step; ``--summary-only`` to rebuild the summary; ``--quick`` for a smoke run (32 px, a few hundred steps); ``--ray [ADDRESS]``
+to run the cells as Ray tasks (a local Ray, or a cluster: ``docs/sweeps.md``).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import shutil
-import time
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -45,16 +43,8 @@ import numpy as np
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
 from sb3_dbc.envs import distractors
 from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
-from sb3_dbc.experiments.sweep import (
-    METHOD_LABELS,
-    RunSpec,
-    describe_machine,
-    limit_threads,
-    load_result,
-    restore_published,
-    run_sweep,
-    sweep_header,
-)
+from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
+from sb3_dbc.experiments.sweep import METHOD_LABELS, RunSpec, describe_machine, limit_threads, sweep_header
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "planet100k"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "planet100k"
@@ -349,48 +339,26 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=EVAL_EVERY_ENV_STEPS, help="environment steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES)
     parser.add_argument("--precision", default="bf16", choices=["float32", "bf16", "auto"])
-    parser.add_argument("--workers", type=int, default=2, help="runs trained at once")
-    parser.add_argument("--threads", type=int, default=1, help="torch threads per run (default 1)")
-    parser.add_argument("--output", default=str(OUTPUT), help=f"run folders and summary (default {OUTPUT})")
-    parser.add_argument("--summary-only", action="store_true", help="no training: summarise the stored runs")
-    parser.add_argument("--publish", action="store_true", help=f"copy the per-run JSON and the summary to {PUBLISHED}")
     parser.add_argument("--quick", action="store_true", help="smoke run: one seed, 32 px, 1600 environment steps")
+    add_sweep_arguments(parser, output=OUTPUT, published=PUBLISHED, threads=1)
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.image_size, args.env_steps, args.eval_every, args.eval_episodes = args.seeds[:1], 32, 1600, 800, 1
         args.output = str(Path(args.output) / "quick")
     output = Path(args.output)
     limit_threads()
-    start = time.perf_counter()
-    specs = make_specs(args)
-    if not args.quick:
-        restored = restore_published(specs, PUBLISHED / "runs", lambda spec: run_name(asdict(spec)))
-        print(f"{restored} runs restored from {PUBLISHED / 'runs'}")
-    if args.summary_only:
-        results = [result for result in (load_result(spec) for spec in specs) if result is not None]
-    else:
-        results = run_sweep(specs, args.workers, report, threads=args.threads)
-    wall = None if args.summary_only else (time.perf_counter() - start) / 60
-    header = sweep_header(results, len(specs), args.workers, wall)
+    grid = BenchmarkGrid(make_specs(args), report, published_runs=PUBLISHED / "runs", name=run_name, restore=not args.quick)
+    results, wall = collect_results(grid, args)
+    header = sweep_header(results, len(grid.specs), args.workers, wall)
     text = f"{header} Torch threads per run: {args.threads}; precision {args.precision}.\n\n{summarize(results, args)}"
     print(text)
-    output.mkdir(parents=True, exist_ok=True)
-    summary_md, summary_json = output / "summary.md", output / "summary.json"
-    summary_md.write_text(text + "\n")
-    summary_json.write_text(
-        json.dumps({"machine": describe_machine(), "rows": summary_rows(results), "published": PUBLISHED_ROWS}, indent=2)
-    )
+    data = {"machine": describe_machine(), "rows": summary_rows(results), "published": PUBLISHED_ROWS}
+    files = write_summary(output, text, data)
     figure = plot(results, args, output) if results else None
     if figure is not None:
         print(f"figure: {figure}")
     if args.publish:
-        runs_out = PUBLISHED / "runs"
-        runs_out.mkdir(parents=True, exist_ok=True)
-        for result in results:
-            (runs_out / f"{run_name(result['spec'])}.json").write_text(json.dumps(result, indent=1))
-        for path in [summary_md, summary_json, *([figure] if figure else [])]:
-            shutil.copy(path, PUBLISHED / path.name)
-        print(f"published to {PUBLISHED}")
+        publish(results, grid, PUBLISHED, [*files, *([figure] if figure else [])])
 
 
 if __name__ == "__main__":

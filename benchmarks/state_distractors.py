@@ -28,7 +28,8 @@ workers with one torch thread each). Expected: about 3 min per DBCSAC run and 2.
 wall time on a 2-core machine (from the ``--quick`` run's cost once learning starts: 13.2 s per 1000 agent steps for
 DBCSAC, 10.3 s for EncoderSAC, two workers at once on a 2-core Xeon); ``--quick`` for a smoke run (about 20 s). Results land in
 ``benchmarks/output/state_distractors/`` next to this script (one folder per run with its ``result.json``,
-``summary.md``, ``summary.json``); a rerun reuses finished runs.
+``summary.md``, ``summary.json``); a rerun reuses finished runs; ``--summary-only`` rebuilds the summary from them and
+``--ray [ADDRESS]`` runs the cells as Ray tasks (``docs/sweeps.md``).
 """
 
 from __future__ import annotations
@@ -42,7 +43,8 @@ from pathlib import Path
 from typing import Any
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
-from sb3_dbc.experiments.sweep import METHOD_KWARGS, METHOD_LABELS, describe_machine, limit_threads, run_sweep
+from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, write_summary
+from sb3_dbc.experiments.sweep import METHOD_KWARGS, METHOD_LABELS, describe_machine, limit_threads
 
 #: Default output folder, found from this file so that the script runs from any working directory.
 OUTPUT = Path(__file__).resolve().parent / "output" / "state_distractors"
@@ -272,26 +274,23 @@ def main() -> None:
     parser.add_argument("--distractor-seed", type=int, default=0, help="seeds the exogenous system, shared by all runs")
     parser.add_argument("--learning-starts", type=int, default=1000, help="random steps before learning (default 1000)")
     parser.add_argument("--final-episodes", type=int, default=10, help="episodes of the final evaluation")
-    parser.add_argument("--workers", type=int, default=2, help="runs trained at once (one torch thread each)")
-    parser.add_argument("--output", default=str(OUTPUT), help=f"run folders and summary (default {OUTPUT}); reruns resume")
     parser.add_argument("--quick", action="store_true", help="smoke run: one seed, 600 steps (100 random), 2 episodes")
+    add_sweep_arguments(parser, output=OUTPUT)
     args = parser.parse_args()
     if args.quick:
         args.seeds, args.steps, args.learning_starts, args.final_episodes = args.seeds[:1], 600, 100, 2
         args.output = str(Path(args.output) / "quick")
-    start = time.perf_counter()
-    results = run_sweep(make_specs(args), args.workers, report, run=train_state_run)
+    grid = BenchmarkGrid(make_specs(args), report, run=train_state_run)
+    results, wall_minutes = collect_results(grid, args)
+    if not results:
+        print("no stored runs to summarise")
+        return
     run_minutes = sum(result["seconds"] for result in results) / 60
-    wall_minutes = (time.perf_counter() - start) / 60
-    note = (
-        f"{run_minutes:.1f} min of run time over {len(results)} runs; this call's wall time {wall_minutes:.1f} min "
-        f"with {args.workers} workers."
-    )
+    timing = "summarised from the stored runs" if wall_minutes is None else f"this call's wall time {wall_minutes:.1f} min"
+    note = f"{run_minutes:.1f} min of run time over {len(results)} runs; {timing} with {args.workers} workers."
     text, summary = summarize(results, args.methods, note)
     print(text)
-    output = Path(args.output)
-    (output / "summary.md").write_text(text + "\n")
-    (output / "summary.json").write_text(json.dumps({"args": vars(args), "summary": summary, "results": results}, indent=2))
+    write_summary(Path(args.output), text, {"args": vars(args), "summary": summary, "results": results})
 
 
 if __name__ == "__main__":

@@ -344,6 +344,33 @@ def test_a_failed_write_keeps_the_previous_checkpoint_and_says_why(tmp_path):
     assert resumed.num_timesteps == 30
 
 
+def test_generators_of_any_package_are_found_and_restored():
+    """The search names no package: an env family from a package the checkpoint module has never heard of (a
+    class of module ``some_env_family.sim``) has its generators, however deep, saved and put back."""
+    from sb3_dbc.checkpoints import random_states, restore_random_states
+
+    class Traffic:
+        def __init__(self) -> None:
+            self.np_random = np.random.default_rng(0)
+            self.legacy = np.random.RandomState(0)
+
+    class FamilyEnv(TinyStateEnv):
+        def __init__(self) -> None:
+            super().__init__()
+            self.world = Traffic()
+            self.world.lanes = {"rng": np.random.default_rng(1)}
+            self.helper = len  # a function: not searched
+
+    Traffic.__module__ = FamilyEnv.__module__ = "some_env_family.sim"
+    model = SAC("MlpPolicy", FamilyEnv(), buffer_size=10, seed=0)
+    world = model.get_env().envs[0].unwrapped.world
+    states = random_states(model)
+    assert {"env0.env.world.np_random", "env0.env.world.legacy", "env0.env.world.lanes[rng]"} <= set(states["env"])
+    expected = (world.np_random.random(), world.legacy.rand(), world.lanes["rng"].random())
+    assert restore_random_states(model, states) == []
+    assert (world.np_random.random(), world.legacy.rand(), world.lanes["rng"].random()) == expected
+
+
 def test_readme_steps_on_a_dmc_env_restore_every_generator(tmp_path):
     """The README's Python steps (a model with a seed on ``make_dmc_env``, resumed onto a new one): every generator
     of the saved env is found in the new env, so resuming does not warn. Shimmy's dm-control env overrides

@@ -17,6 +17,7 @@ from cli_fixtures import ENV_ID, REPO, TINY_ENTRY, error_of, tiny_config_fixture
 from sb3_dbc import zoo, zoo_logs
 from sb3_dbc.cli import main
 from sb3_dbc.cli.commands import CLIError, resolve_config
+from sb3_dbc.envs.registration import DISTRACTOR_ID_KWARGS
 
 
 def run_cli(args, cwd, timeout=300):
@@ -48,6 +49,8 @@ def test_unknown_env_id_names_it_and_suggests_ids(capsys, tiny_config):
     err = error_of(capsys, ["train", "--env", "sb3_dbc/cheetah-runn-v0", "-conf", tiny_config])
     assert "environment id 'sb3_dbc/cheetah-runn-v0' is not registered" in err
     assert "did you mean sb3_dbc/cheetah-run-v0" in err and "sb3-dbc envs" in err
+    # The variants named are the registered ones: each distractor kind and each difficulty preset.
+    assert all(f"'-{infix}-v0'" in err for infix in DISTRACTOR_ID_KWARGS)
     assert "cannot import 'no_such_module'" in error_of(capsys, ["train", "--env", ENV_ID, "--gym-packages", "no_such_module"])
 
 

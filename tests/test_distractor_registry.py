@@ -18,6 +18,7 @@ from sb3_dbc.envs.distractor_registry import (  # noqa: E402
     DistractorKind,
     DistractorSpec,
     background_kinds,
+    distractor_spec,
 )
 from sb3_dbc.envs.distractors import BackgroundSource, IdealGasBackground, PhotoPanBackground  # noqa: E402
 from sb3_dbc.envs.dmc import make_dmc_env  # noqa: E402
@@ -26,8 +27,8 @@ from sb3_dbc.envs.video import VideoBackground  # noqa: E402
 
 
 def test_registry_lists_the_kinds():
-    assert DISTRACTORS == ("none", "ideal_gas", "video") == tuple(DISTRACTOR_KINDS)
-    assert background_kinds() == ("ideal_gas", "video")
+    assert DISTRACTORS == tuple(DISTRACTOR_KINDS) and DISTRACTORS[0] == "none"
+    assert background_kinds() == tuple(name for name, kind in DISTRACTOR_KINDS.items() if kind.background_classes)
     for name, kind in DISTRACTOR_KINDS.items():
         assert isinstance(kind, DistractorKind) and kind.name == name
         assert all(issubclass(cls, BackgroundSource) for cls in kind.background_classes)
@@ -37,17 +38,40 @@ def test_registry_lists_the_kinds():
     assert not DISTRACTOR_KINDS["none"].has_background
 
 
-def test_spec_defaults_match_the_env_builders():
+def test_env_builders_forward_the_spec_fields_unread():
+    """Each builder names ``distractor`` (with the spec's default) and forwards the other fields as one mapping:
+    a new field of DistractorSpec needs no change to any builder."""
     import dataclasses
     import inspect
 
     defaults = {f.name: f.default for f in dataclasses.fields(DistractorSpec)}
-    assert tuple(defaults) == DISTRACTOR_ARGUMENTS
+    assert tuple(defaults) == DISTRACTOR_ARGUMENTS and DISTRACTOR_ARGUMENTS[0] == "distractor"
     for builder in (make_dmc_env, make_highway_env):
         parameters = inspect.signature(builder).parameters
-        assert {name: parameters[name].default for name in DISTRACTOR_ARGUMENTS} == defaults, builder.__name__
+        assert parameters["distractor"].default == defaults["distractor"], builder.__name__
+        assert parameters["distractor_options"].kind is inspect.Parameter.VAR_KEYWORD, builder.__name__
+        assert not set(parameters) & set(DISTRACTOR_ARGUMENTS[1:]), builder.__name__
     spec = DistractorSpec()
     assert spec.distractor == "none" and spec.distractor_kwargs == {} and spec.build(24, 24) is None
+
+
+def test_distractor_spec_takes_the_fields_and_names_a_misspelt_builder_argument():
+    spec = distractor_spec(make_dmc_env, "ideal_gas", {"distractor_kwargs": {"n_discs": 3}, "video_max_frames": 7})
+    assert spec == DistractorSpec(distractor="ideal_gas", distractor_kwargs={"n_discs": 3}, video_max_frames=7)
+    with pytest.raises(
+        ArgumentTypeError,
+        match=r"make_dmc_env: unknown env keyword argument 'imag_size' \(did you mean "
+        r"'image_size'\?\); accepted: .*camera_id, .*video_cache_mb, video_count, video_dir, video_files",
+    ):
+        distractor_spec(make_dmc_env, "none", {"imag_size": 32})
+    with pytest.raises(
+        ArgumentTypeError,
+        match=r"make_highway_env: unknown env keyword argument 'vide_dir' \(did you mean "
+        r"'video_dir'\?\); accepted: .*lanes_count",
+    ):
+        make_highway_env(distractor="video", vide_dir="clips")
+    with pytest.raises(TypeError, match="unknown env keyword argument 'domain_randomization'"):
+        make_dmc_env("cartpole", "swingup", domain_randomization=True)
 
 
 def test_spec_builds_each_kind():

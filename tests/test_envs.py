@@ -21,11 +21,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
 import sb3_dbc  # noqa: E402
 from sb3_dbc import make_dmc_env  # noqa: E402
-from sb3_dbc.envs import register_dmc_envs, split_video_files  # noqa: E402
+from sb3_dbc.envs import DISTRACTORS, register_dmc_envs, split_video_files  # noqa: E402
 from sb3_dbc.envs.wrappers import flatten_dmc_observation  # noqa: E402
 
 SIZE = 40  # >= 36 so that SB3's image checks do not warn
-DISTRACTORS = ("none", "ideal_gas", "video")
 
 
 def actions(env: gym.Env, n: int, seed: int = 0) -> list[np.ndarray]:

@@ -18,6 +18,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env  # noqa: E402
 from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 
 import sb3_dbc  # noqa: E402
+from sb3_dbc.envs.distractor_registry import DISTRACTORS, background_kinds  # noqa: E402
 from sb3_dbc.envs.highway import HIGHWAY_ENV_ID, VEHICLE_MASS, make_highway_env  # noqa: E402
 
 HAS_HIGHWAY = importlib.util.find_spec("highway_env") is not None
@@ -99,7 +100,7 @@ def test_spaces_dtype_and_frame_stack():
 
 
 @needs_highway
-@pytest.mark.parametrize("distractor", ["none", "ideal_gas", "video"])
+@pytest.mark.parametrize("distractor", DISTRACTORS)
 def test_check_env_each_distractor(distractor):
     env = gym.make(HIGHWAY_ENV_ID, image_size=SIZE, vehicles_count=4, distractor=distractor)
     with warnings.catch_warnings(record=True) as caught:
@@ -218,7 +219,7 @@ def test_first_observation_after_reset_is_not_blank():
 
 
 @needs_highway
-@pytest.mark.parametrize("distractor", ["ideal_gas", "video"])
+@pytest.mark.parametrize("distractor", background_kinds())
 def test_background_replaces_only_off_road_pixels(distractor):
     plain = small_env(seed=7, lanes_count=2)  # 8 m of road in a 16 m high view: a wide verge
     distracted = small_env(seed=7, lanes_count=2, distractor=distractor, grayscale_background=False)

@@ -6,6 +6,7 @@ cycle from Python's import machinery, not from a reader). An import of a package
 """
 
 import ast
+import re
 from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parents[1] / "sb3_dbc"
@@ -100,3 +101,57 @@ def test_the_package_has_no_import_cycles():
     found = cycles(graph)
     details = [{module: sorted(graph[module] & set(cycle)) for module in cycle} for cycle in found]
     assert not found, f"import cycles (module -> the cycle's modules it imports): {details}"
+
+
+ARCHITECTURE = PACKAGE.parent / "docs" / "architecture.md"
+
+
+def documented_layers() -> dict[str, int]:
+    """``{module: layer number}`` from docs/architecture.md: each ``### <n>. <layer>`` heading, then the
+    ``sb3_dbc/...py`` paths named in backticks in that section."""
+    layers: dict[str, int] = {}
+    layer = None
+    for line in ARCHITECTURE.read_text().splitlines():
+        heading = re.match(r"### (\d+)\. ", line)
+        if heading:
+            layer = int(heading.group(1))
+        elif line.startswith("## "):
+            layer = None
+        elif layer is not None:
+            for path in re.findall(r"`(sb3_dbc/[\w/]+\.py)`", line):
+                parts = list(Path(path).with_suffix("").parts)
+                module = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+                assert module not in layers, f"{path} is listed twice in {ARCHITECTURE.name}"
+                layers[module] = layer
+    return layers
+
+
+def _folder(module: str) -> str:
+    return ".".join(module.split(".")[:2])
+
+
+def upward_imports(graph: dict[str, set[str]], layers: dict[str, int]) -> list[str]:
+    """The imports of a module from a layer above its own, or from another folder of its own layer."""
+    return [
+        f"{module} (layer {layers[module]}) imports {target} (layer {layers[target]})"
+        for module, targets in sorted(graph.items())
+        for target in sorted(targets)
+        if layers[target] < layers[module] or (layers[target] == layers[module] and _folder(target) != _folder(module))
+    ]
+
+
+def test_the_layer_check_finds_upward_and_sideways_imports():
+    layers = {"sb3_dbc.cli.a": 1, "sb3_dbc.envs.b": 2, "sb3_dbc.envs.c": 2, "sb3_dbc.common.d": 2}
+    assert upward_imports({"sb3_dbc.cli.a": {"sb3_dbc.envs.b"}, "sb3_dbc.envs.b": {"sb3_dbc.envs.c"}}, layers) == []
+    assert upward_imports({"sb3_dbc.envs.b": {"sb3_dbc.cli.a", "sb3_dbc.common.d"}}, layers) == [
+        "sb3_dbc.envs.b (layer 2) imports sb3_dbc.cli.a (layer 1)",
+        "sb3_dbc.envs.b (layer 2) imports sb3_dbc.common.d (layer 2)",
+    ]
+
+
+def test_the_architecture_page_lists_every_module_in_its_layer():
+    graph = import_graph()
+    layers = documented_layers()
+    assert sorted(set(graph) - set(layers)) == [], f"modules {ARCHITECTURE.name} does not list"
+    assert sorted(set(layers) - set(graph)) == [], f"{ARCHITECTURE.name} lists modules that do not exist"
+    assert upward_imports(graph, layers) == [], f"imports that do not run down the layers of {ARCHITECTURE.name}"

@@ -59,8 +59,9 @@ def test_distractor_env_ids():
             spec = gym.spec(zoo.distractor_env_id(base_id, infix))
             assert spec.kwargs == {**gym.spec(base_id).kwargs, **kwargs}
             assert spec.entry_point == gym.spec(base_id).entry_point
-    with pytest.raises(ValueError, match="Unknown distractor id infix 'gas'; accepted: .*'ideal_gas', 'video'\\]"):
+    with pytest.raises(ValueError, match="Unknown distractor id infix 'gas'; accepted: ") as refused:
         zoo.distractor_env_id("sb3_dbc/cheetah-run-v0", "gas")
+    assert all(repr(infix) in str(refused.value) for infix in zoo.DISTRACTOR_ID_KWARGS)
     # The id's distractor is a default: env_kwargs still override it.
     env = gym.make("sb3_dbc/cheetah-run-video-v0", image_size=32, distractor="none")
     assert env.spec.kwargs["distractor"] == "none"

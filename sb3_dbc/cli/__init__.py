@@ -10,6 +10,7 @@
     sb3-dbc plot -f logs --algos dbcsac sac --env sb3_dbc/cheetah-run-v0 --output curves.png --csv final.csv
     sb3-dbc envs                                       # list the registered sb3_dbc/* ids
     sb3-dbc demo --output demo_output                  # what `make demo` runs
+    sb3-dbc sweep zoo_configs/sweeps/smoke.yml [--address auto]   # a grid of train runs on Ray (docs/sweeps.md)
 
 ``train`` and ``enjoy`` hand their flags to rl_zoo3 2.9 unchanged (``sb3-dbc train -h`` lists them); before that
 the command checks the algorithm, env id, config file and config entry and stops with a message (exit code 2)
@@ -28,6 +29,7 @@ from collections.abc import Callable, Sequence
 
 from sb3_dbc.cli.commands import PROG, CLIError, enjoy_command, envs_command, export_command, plot_command, train_command
 from sb3_dbc.cli.demo import demo_command
+from sb3_dbc.cli.sweep import sweep_command
 
 # ----------------------------------------------------------------------------------------------------------------
 # Entry point
@@ -41,6 +43,7 @@ COMMANDS: dict[str, Callable[[Sequence[str]], int]] = {
     "envs": envs_command,
     "demo": demo_command,
     "export": export_command,
+    "sweep": sweep_command,
 }
 
 

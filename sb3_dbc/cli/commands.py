@@ -48,16 +48,18 @@ def check_env_id(env_id: str) -> None:
 
     if env_id in gym.registry:
         return
+    from sb3_dbc.envs.registration import DISTRACTOR_ID_KWARGS
     from sb3_dbc.zoo import base_env_ids
 
     close = difflib.get_close_matches(env_id, list(gym.registry), n=3, cutoff=0.6)
     examples = [name for name in base_env_ids() if any(key in name for key in ("cheetah-run", "walker-walk"))]
     hint = f" (did you mean {', '.join(close)}?)" if close else ""
+    variants = ", ".join(f"'-{infix}-v0'" for infix in DISTRACTOR_ID_KWARGS)
     raise CLIError(
         f"environment id {env_id!r} is not registered with Gymnasium{hint}. sb3_dbc registers "
-        f"'sb3_dbc/<domain>-<task>-v0' for every dm-control task, plus '-ideal_gas-v0' and '-video-v0' "
-        f"variants (e.g. {', '.join(examples)}); `{PROG} envs` lists them all. Ids from another package need "
-        "--gym-packages <module>."
+        f"'sb3_dbc/<domain>-<task>-v0' for every dm-control task, plus the variants {variants} (a distractor kind "
+        f"or a difficulty preset; e.g. {', '.join(examples)}); `{PROG} envs` lists them all. Ids from another "
+        "package need --gym-packages <module>."
     )
 
 
@@ -333,8 +335,9 @@ def _resumable_manager(argv: list[str], base: type) -> type:
     return type(base.__name__, (base,), settings)
 
 
-def train_command(argv: Sequence[str]) -> int:
-    """``sb3-dbc train``: validate, then run rl_zoo3's ``train()`` with :class:`~sb3_dbc.zoo.DBCExperimentManager`."""
+def train_command(argv: Sequence[str], manager_base: type | None = None) -> int:
+    """``sb3-dbc train``: validate, then run rl_zoo3's ``train()`` with :class:`~sb3_dbc.zoo.DBCExperimentManager`
+    (or ``manager_base``, a subclass of it: ``sb3-dbc sweep``'s, which fixes the run folder)."""
     _register()
     import rl_zoo3.train
     from rl_zoo3.utils import StoreDict
@@ -342,7 +345,7 @@ def train_command(argv: Sequence[str]) -> int:
     from sb3_dbc.zoo import DBCExperimentManager, SetupError
 
     argv = list(argv)
-    manager = _resumable_manager(argv, DBCExperimentManager)
+    manager = _resumable_manager(argv, manager_base or DBCExperimentManager)
     argv = list(manager.command_argv) if manager.resume_run is not None else _without_checkpoint_flags(argv)
     if _wants_help(argv):
         print(CHECKPOINT_HELP)

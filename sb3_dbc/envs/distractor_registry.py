@@ -1,10 +1,10 @@
 """The distractor kinds, and the distractor arguments of every env builder as one validated spec.
 
 Every env family (:func:`~sb3_dbc.envs.dmc.make_dmc_env`, :func:`~sb3_dbc.envs.highway.make_highway_env`) takes
-the same distractor keyword arguments (``distractor``, ``video_dir``, ``video_files``, ``grayscale_background``,
-``distractor_kwargs``, ``video_max_frames``, ``video_cache_mb``, ``video_count``) with the same defaults. It passes them to
-:class:`DistractorSpec`, which checks them once, and builds the background with :meth:`DistractorSpec.build` at
-the frame size of the env.
+the fields of :class:`DistractorSpec` as keyword arguments (:data:`DISTRACTOR_ARGUMENTS`, with the spec's defaults):
+``distractor`` by name, the others through ``**distractor_options``, which it forwards to :func:`distractor_spec`
+unread. The spec checks them once, and builds the background with :meth:`DistractorSpec.build` at the frame size of
+the env. A new field of :class:`DistractorSpec` is therefore accepted by every builder without touching them.
 
 :data:`DISTRACTOR_KINDS` lists the accepted ``distractor`` values. Each :class:`DistractorKind` names the
 background classes it builds, the ``distractor_kwargs`` it accepts and its builder. Everything that names
@@ -15,12 +15,21 @@ distractor kinds reads this registry: the env builders, the ``sb3_dbc/<domain>-<
 
 from __future__ import annotations
 
+import inspect
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, fields
 from typing import Any
 
-from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_choice, check_int, check_keys, check_number
+from sb3_dbc.common.checks import (
+    ArgumentTypeError,
+    check_bool,
+    check_choice,
+    check_int,
+    check_keys,
+    check_number,
+    close_match_hint,
+)
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS, BackgroundSource, IdealGasBackground, PhotoPanBackground
 from sb3_dbc.envs.video import VideoBackground, find_video_files
 
@@ -31,6 +40,7 @@ __all__ = [
     "DistractorKind",
     "DistractorSpec",
     "background_kinds",
+    "distractor_spec",
 ]
 
 
@@ -132,7 +142,7 @@ def _video_file_kinds() -> tuple[str, ...]:
 class DistractorSpec:
     """The distractor arguments of an env builder, checked once (same names, meanings and defaults).
 
-    :param distractor: a key of :data:`DISTRACTOR_KINDS`: ``"none"``, ``"ideal_gas"`` or ``"video"``.
+    :param distractor: a key of :data:`DISTRACTOR_KINDS` (``"none"``: the stock scene).
     :param video_dir: with ``"video"``: a folder (searched recursively) or a glob pattern of video files.
     :param video_files: with ``"video"``: an explicit list of files instead of ``video_dir``. With neither, the
         offline default (pans over photographs bundled with scikit-image).
@@ -214,3 +224,26 @@ class DistractorSpec:
 
 #: The keyword arguments of the env builders that make up a :class:`DistractorSpec`.
 DISTRACTOR_ARGUMENTS = tuple(f.name for f in fields(DistractorSpec))
+
+
+def distractor_spec(builder: Callable[..., Any], distractor: str, distractor_options: Mapping[str, Any]) -> DistractorSpec:
+    """The checked :class:`DistractorSpec` of an env builder's ``distractor`` and ``**distractor_options``.
+
+    :param builder: the env builder (its own keyword arguments are named in the message of an unknown key).
+    :param distractor: the builder's ``distractor``.
+    :param distractor_options: the builder's other keyword arguments: fields of :class:`DistractorSpec`.
+    :return: the spec.
+    :raises ArgumentTypeError: a key that is not a field of the spec (a misspelt argument of the builder).
+    :raises ValueError: a bad value (see :class:`DistractorSpec`).
+    """
+    unknown = sorted(set(distractor_options) - set(DISTRACTOR_ARGUMENTS))
+    if unknown:
+        parameters = inspect.signature(builder).parameters.values()
+        own = [p.name for p in parameters if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+        accepted = sorted({*own, *DISTRACTOR_ARGUMENTS})
+        name = unknown[0]
+        raise ArgumentTypeError(
+            f"{builder.__name__}: unknown env keyword argument {name!r}{close_match_hint(name, accepted)}; "
+            f"accepted: {', '.join(accepted)}"
+        )
+    return DistractorSpec(distractor=distractor, **distractor_options)

@@ -90,7 +90,7 @@ class BackgroundSource(abc.ABC):
     def get_state(self) -> dict[str, Any]:
         """A snapshot of the stream's position, for :meth:`set_state`: the attributes, with arrays and generators
         copied and other objects (caches, file lists, wrapped sources) shared. Re-rendering tools use it to leave an
-        env's background where it was (:func:`~sb3_dbc.analysis.invariance.render_probe`)."""
+        env's background where it was (:func:`~sb3_dbc.analysis.probes.render_probe`)."""
         return {name: _copied(value) for name, value in vars(self).items()}
 
     def set_state(self, state: dict[str, Any]) -> None:

@@ -10,25 +10,17 @@ default. The paper gives no per-task table; the per-task values common in the pi
 literature it builds on (PlaNet, SAC-AE, CURL), for comparisons with those papers, are
 :data:`PLANET_ACTION_REPEAT`: cartpole 8, reacher 4, cheetah 4, ball_in_cup 4, finger 2, walker 2.
 
-Distractors (``distractor=``, the kinds of :data:`~sb3_dbc.envs.distractor_registry.DISTRACTOR_KINDS`; the
-distractor arguments are checked by :class:`~sb3_dbc.envs.distractor_registry.DistractorSpec`):
+Distractors (``distractor=``, a kind of :data:`~sb3_dbc.envs.distractor_registry.DISTRACTOR_KINDS`, where each
+kind says what it shows and which options it takes; the other distractor arguments, ``**distractor_options``, are
+the fields of :class:`~sb3_dbc.envs.distractor_registry.DistractorSpec`, which checks them).
 
-* ``"none"``: the stock dm-control scene;
-* ``"ideal_gas"``: the paper's "simple distractors", discs moving like an ideal gas,
-  simulated live (:class:`~sb3_dbc.envs.distractors.IdealGasBackground`);
-* ``"video"``: natural video: the user's files (``video_dir`` or ``video_files``, e.g. Kinetics
-  "driving_car" as in the paper, see :mod:`sb3_dbc.envs.video`), or, with neither given, the
-  offline default: slow pans and zooms over photographs bundled with scikit-image
-  (:class:`~sb3_dbc.envs.distractors.PhotoPanBackground`).
-
-The background replaces the skybox (``background="sky"``) or the skybox and the floor
-(``"sky_floor"``), located exactly with MuJoCo's segmentation rendering; agent pixels are never
-changed. The paper shows its backgrounds in grey (``grayscale_background=True``). With ``floor_alpha`` (the
-Distracting Control Suite's "ground plane alpha") the floor is drawn with that opacity over the background instead
-of being kept or replaced; ``floor_alpha="dcs"`` takes the suite's value for the domain
-(:func:`~sb3_dbc.envs.scene_axes.dcs_floor_alpha`: 0 for reacher, 1 for walker and cheetah, 0.3 otherwise).
-``background_dynamic=False`` holds the background still: each episode shows one frame, its first
-(:class:`~sb3_dbc.envs.distractors.StaticBackground`).
+The background replaces the skybox (``background="sky"``) or the skybox and the floor (``"sky_floor"``), located
+exactly with MuJoCo's segmentation rendering; agent pixels are never changed. The paper shows its backgrounds in
+grey (``grayscale_background=True``). With ``floor_alpha`` (the Distracting Control Suite's "ground plane alpha")
+the floor is drawn with that opacity over the background instead of being kept or replaced; ``floor_alpha="dcs"``
+takes the suite's value for the domain (:func:`~sb3_dbc.envs.scene_axes.dcs_floor_alpha`: 0 for reacher, 1 for
+walker and cheetah, 0.3 otherwise). ``background_dynamic=False`` holds the background still: each episode shows one
+frame, its first (:class:`~sb3_dbc.envs.distractors.StaticBackground`).
 
 Colour and camera (``color_scale``, ``camera_scale``, and their ``*_dynamic`` walks; see
 :mod:`sb3_dbc.envs.scene_axes`): the Distracting Control Suite's other two axes, applied to the
@@ -40,7 +32,6 @@ MuJoCo model and camera (never to pixels), seeded, redrawn every episode, report
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -58,7 +49,7 @@ from sb3_dbc.envs.arguments import (
     check_render_mode,
     check_seed,
 )
-from sb3_dbc.envs.distractor_registry import DISTRACTORS, DistractorSpec
+from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, DISTRACTORS, distractor_spec
 from sb3_dbc.envs.distractors import StaticBackground
 from sb3_dbc.envs.rendering import BACKGROUND_REGIONS, RENDER_QUALITIES, DmcCamera, check_camera_id
 from sb3_dbc.envs.scene_axes import SceneAxesSpec, SceneDistraction, dcs_floor_alpha, resolve_difficulty
@@ -121,18 +112,11 @@ def make_dmc_env(
     camera_id: int = 0,
     seed: int | None = None,
     distractor: str = "none",
-    video_dir: str | os.PathLike | None = None,
-    video_files: Sequence[str] | None = None,
-    grayscale_background: bool = True,
     background: str = "sky",
     floor_alpha: float | str | None = None,
     background_dynamic: bool | None = None,
     render_quality: str = "default",
     from_pixels: bool = True,
-    distractor_kwargs: dict[str, Any] | None = None,
-    video_max_frames: int = 1000,
-    video_cache_mb: float = 512.0,
-    video_count: int | None = None,
     color_scale: float | None = None,
     color_dynamic: bool | None = None,
     color_floor: bool | None = None,
@@ -143,6 +127,7 @@ def make_dmc_env(
     environment_kwargs: dict[str, Any] | None = None,
     render_mode: str | None = None,
     proprio: bool = False,
+    **distractor_options: Any,
 ) -> gym.Env:
     """Make a dm-control suite task as a Gymnasium env, from pixels with an optional distractor.
 
@@ -164,12 +149,8 @@ def make_dmc_env(
     :param camera_id: camera of the model (0 in the paper), or -1 for the free camera.
     :param seed: seeds the physics (the task's ``random``), the distractor and the video choice;
         ``reset(seed=...)`` reseeds all of them. None: fresh entropy.
-    :param distractor: "none", "ideal_gas" or "video".
-    :param video_dir: with "video": a folder (searched recursively for video files) or a glob
-        pattern; None and no ``video_files``: the offline photo-pan default.
-    :param video_files: with "video": an explicit list of files instead of ``video_dir`` (e.g.
-        one side of :func:`~sb3_dbc.envs.video.split_video_files` for a train/eval split).
-    :param grayscale_background: show the distractor in grey (the paper) rather than colour.
+    :param distractor: a kind of :data:`~sb3_dbc.envs.distractor_registry.DISTRACTOR_KINDS` ("none": the stock
+        scene).
     :param background: pixels the distractor replaces: "sky" (the skybox) or "sky_floor" (skybox
         and the world's floor planes). Only used with a distractor.
     :param floor_alpha: with a distractor: the opacity, in [0, 1], with which the world's floor planes are drawn over
@@ -183,13 +164,6 @@ def make_dmc_env(
     :param render_quality: "default" (as dm-control renders) or "fast" (no shadows, no reflections).
     :param from_pixels: False gives the flattened dm-control state as a float32 vector instead of
         images (nothing is rendered unless ``render()`` is called; no distractor allowed).
-    :param distractor_kwargs: options of the distractor: "ideal_gas": ``n_discs`` (10), ``radius``
-        (0.05), ``dt`` (0.01), ``steps_per_frame`` (1); offline "video": ``photos``, ``shot_steps``,
-        ``zoom_range`` (see :class:`~sb3_dbc.envs.distractors.PhotoPanBackground`).
-    :param video_max_frames: frames kept per video file (about 1000 in the authors' code).
-    :param video_cache_mb: memory budget, MiB, of the decoded video frames over all files.
-    :param video_count: with "video": only the first this many videos (or photographs of the offline
-        default); None: all of them (the ``difficulty`` presets set 4 for "easy", 8 for "medium").
     :param color_scale: colour distraction: largest random offset of each RGB channel of the agent's
         colours, in [0, 1], redrawn every episode (the suite's difficulty scale); None or 0: off.
     :param color_dynamic: the colour offsets random-walk every step (step std 0.03 x scale).
@@ -213,6 +187,11 @@ def make_dmc_env(
         "state": <the flattened dm-control observation, float32>}`` (frames stacked on ``"pixels"`` only; train
         with ``"MultiInputPolicy"``). Needs ``from_pixels=True``. The state is the task's full observation
         (positions, velocities and any task features), not only joint readings.
+    :param distractor_options: the other fields of :class:`~sb3_dbc.envs.distractor_registry.DistractorSpec`, with
+        its defaults and meanings: ``video_dir`` / ``video_files`` (your videos, e.g. Kinetics "driving_car" as in
+        the paper; neither: the offline photo pans), ``grayscale_background``, ``distractor_kwargs`` (the options of
+        the kind's background class), ``video_max_frames``, ``video_cache_mb``, ``video_count`` (the
+        ``difficulty`` presets set 4 for "easy", 8 for "medium").
     :return: the wrapped environment. With colour or camera on, ``info["distraction"]`` holds the current
         values of each axis after every reset and step: ``"color"`` (``material_offsets``, ``geom_offsets``, ...)
         and ``"camera"`` (``vertical``, ``horizontal``, ``roll``, ``zoom``).
@@ -224,7 +203,7 @@ def make_dmc_env(
         difficulty,
         {
             "distractor": None if distractor == "none" else distractor,  # "none" is the default: a preset's wins
-            "video_count": video_count,
+            "video_count": distractor_options.get("video_count"),
             "color_scale": color_scale,
             "color_dynamic": color_dynamic,
             "color_floor": color_floor,
@@ -236,24 +215,16 @@ def make_dmc_env(
     )
     distractor = chosen.pop("distractor", "none")
     video_count = chosen.pop("video_count", None)
-    if difficulty is not None and video_count is not None and distractor != "video":
-        video_count = None  # the preset's video count, with a background of another kind
+    kind = DISTRACTOR_KINDS.get(distractor)  # an unknown name is refused by distractor_spec below
+    if distractor_options.get("video_count") is None and kind is not None and not kind.takes_video_files:
+        video_count = None  # the preset's video count, with a background that takes no videos
     floor_alpha = _resolve_floor_alpha(domain, background, floor_alpha, chosen.pop("floor_alpha", None))
     background_dynamic = check_bool("background_dynamic", chosen.pop("background_dynamic", True))
     axes_spec = SceneAxesSpec(**chosen)
     height, width = check_image_size(image_size)
     action_repeat = check_int("action_repeat", action_repeat, *ACTION_REPEAT_RANGE)
     seed = check_seed(seed)
-    spec = DistractorSpec(
-        distractor=distractor,
-        video_dir=video_dir,
-        video_files=video_files,
-        grayscale_background=grayscale_background,
-        distractor_kwargs=distractor_kwargs,
-        video_max_frames=video_max_frames,
-        video_cache_mb=video_cache_mb,
-        video_count=video_count,
-    )
+    spec = distractor_spec(make_dmc_env, distractor, {**distractor_options, "video_count": video_count})
     check_choice("render_quality", render_quality, RENDER_QUALITIES)
     check_render_mode(render_mode)
     from_pixels = check_bool("from_pixels", from_pixels)

@@ -48,7 +48,6 @@ env is made, so ``import sb3_dbc`` and the registered id ``"sb3_dbc/highway-v0"`
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -62,7 +61,7 @@ from sb3_dbc.envs.arguments import (
     check_render_mode,
     check_seed,
 )
-from sb3_dbc.envs.distractor_registry import DistractorSpec
+from sb3_dbc.envs.distractor_registry import distractor_spec
 from sb3_dbc.envs.highway_pixels import INSTALL_HINT, HighwayCamera, HighwayPixelObservation, import_highway_env
 from sb3_dbc.envs.highway_reward import VEHICLE_MASS, DrivingReward
 from sb3_dbc.envs.registration import HIGHWAY_ENV_ID, register_highway_envs
@@ -143,13 +142,6 @@ def make_highway_env(
     action_repeat: int = 2,
     seed: int | None = None,
     distractor: str = "none",
-    video_dir: str | os.PathLike | None = None,
-    video_files: Sequence[str] | None = None,
-    grayscale_background: bool = True,
-    distractor_kwargs: dict[str, Any] | None = None,
-    video_max_frames: int = 1000,
-    video_cache_mb: float = 512.0,
-    video_count: int | None = None,
     random_vehicle_colors: bool = True,
     random_ego_color: bool = False,
     view_length: float = 60.0,
@@ -164,6 +156,7 @@ def make_highway_env(
     vehicle_mass: float = VEHICLE_MASS,
     highway_config: dict[str, Any] | None = None,
     render_mode: str | None = None,
+    **distractor_options: Any,
 ) -> gym.Env:
     """Make the highway driving task from pixels, with the paper's CARLA reward and distractors.
 
@@ -179,16 +172,9 @@ def make_highway_env(
     :param action_repeat: simulator ticks per agent step, in [1, 32].
     :param seed: seeds the traffic (highway-env's generator, at the first reset), the vehicle colours and
         the distractor; ``reset(seed=...)`` reseeds all of them. None: fresh entropy.
-    :param distractor: background outside the road: "none" (highway-env's grey), "ideal_gas" or "video",
-        the sources of :func:`sb3_dbc.make_dmc_env` (same ``video_dir``/``video_files``/``distractor_kwargs``).
-    :param video_dir: with "video": a folder or glob of video files (e.g. Kinetics "driving_car"); None and
-        no ``video_files``: the offline photo-pan default.
-    :param video_files: with "video": an explicit list of files instead of ``video_dir``.
-    :param grayscale_background: show the distractor in grey (as the paper) rather than colour.
-    :param distractor_kwargs: options of the distractor source (see :func:`sb3_dbc.make_dmc_env`).
-    :param video_max_frames: frames kept per video file.
-    :param video_cache_mb: memory budget, MiB, of the decoded video frames.
-    :param video_count: with "video": only the first this many videos (or photographs); None: all.
+    :param distractor: background outside the road, a kind of
+        :data:`~sb3_dbc.envs.distractor_registry.DISTRACTOR_KINDS` ("none": highway-env's grey), as in
+        :func:`sb3_dbc.make_dmc_env`.
     :param random_vehicle_colors: new random colours for the other vehicles every episode (task-irrelevant
         detail); False keeps highway-env's blue.
     :param random_ego_color: also randomise the ego's colour (default: highway-env's yellow).
@@ -208,6 +194,9 @@ def make_highway_env(
     :param highway_config: other highway-env config entries (e.g. ``{"vehicles_density": 1.5}``); the
         keys set through this function's arguments are refused, unknown keys too.
     :param render_mode: None or "rgb_array" (``render()`` returns the observed RGB frame, ``(H, W, 3)``).
+    :param distractor_options: the other fields of :class:`~sb3_dbc.envs.distractor_registry.DistractorSpec`
+        (``video_dir`` / ``video_files``, e.g. Kinetics "driving_car", ``grayscale_background``,
+        ``distractor_kwargs``, ...), as for :func:`sb3_dbc.make_dmc_env`.
     :return: the wrapped environment.
     :raises ImportError: highway-env is not installed.
     :raises ValueError: an unknown name or an out-of-range value (the message lists what is accepted).
@@ -216,16 +205,7 @@ def make_highway_env(
     frame_stack = check_int("frame_stack", frame_stack, *FRAME_STACK_RANGE)
     action_repeat = check_int("action_repeat", action_repeat, *ACTION_REPEAT_RANGE)
     seed = check_seed(seed)
-    spec = DistractorSpec(
-        distractor=distractor,
-        video_dir=video_dir,
-        video_files=video_files,
-        grayscale_background=grayscale_background,
-        distractor_kwargs=distractor_kwargs,
-        video_max_frames=video_max_frames,
-        video_cache_mb=video_cache_mb,
-        video_count=video_count,
-    )
+    spec = distractor_spec(make_highway_env, distractor, distractor_options)
     check_render_mode(render_mode)
     random_vehicle_colors = check_bool("random_vehicle_colors", random_vehicle_colors)
     random_ego_color = check_bool("random_ego_color", random_ego_color)

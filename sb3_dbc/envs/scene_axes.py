@@ -159,7 +159,7 @@ class ColorDistraction:
         """A static copy over the same colours, with the same original colours, at ``scale`` (None: this one's).
 
         It writes the same model (so the env's own distraction's offsets and generator are left as they are): used
-        to re-render one state under other colours (:func:`~sb3_dbc.analysis.invariance.render_probe`).
+        to re-render one state under other colours (:func:`~sb3_dbc.analysis.probes.render_probe`).
         """
         other = copy.copy(self)
         other.scale = self.scale if scale is None else check_number("axis_scale", scale, 0.0, 1.0)

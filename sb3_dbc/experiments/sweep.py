@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_dbc.common.checks import check_choice, check_int
+from sb3_dbc.experiments.ray_backend import RayOptions, run_on_ray
 
 #: DrQ's settings (Kostrikov, Yarats & Fergus 2020) over the scaffold's defaults: the values of zoo_configs/drq.yml.
 DRQ_KWARGS: dict[str, Any] = {
@@ -429,6 +430,12 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
             importlib.import_module(spec.analysis_module), spec.analysis
         )
         result["analysis"] = analyse(model, spec)
+    # What a resumed run must have reached like an uninterrupted one (compared by the Ray fault-tolerance tests).
+    result["counters"] = {
+        "num_timesteps": int(model.num_timesteps),
+        "n_updates": int(getattr(model, "_n_updates", 0)),
+        "buffer_size": int(model.replay_buffer.size()) if getattr(model, "replay_buffer", None) is not None else 0,
+    }
     # With checkpoints: the run time of every segment that counted (the work redone after a kill counts once).
     result["seconds"] = curve.seconds() if curve is not None else time.perf_counter() - start
     model.save(folder / "model.zip")
@@ -499,9 +506,15 @@ def run_sweep(
     report: Callable[[dict[str, Any]], str],
     run: Callable[[Any], dict[str, Any]] = train_run,
     threads: int = 1,
+    ray: RayOptions | None = None,
 ) -> list[dict[str, Any]]:
     """
     Train every spec that has no result yet, ``workers`` at a time, printing ``report(result)`` as runs finish.
+
+    Locally (the default) each run gets a spawned process of this machine; with ``ray`` each run is a Ray task
+    (:mod:`sb3_dbc.experiments.ray_backend`: a local Ray instance or a cluster, resources per run, a run whose worker
+    died retried, from its newest checkpoint when it writes them). Either way the run's ``result.json`` is the record:
+    a grid run partly one way and partly the other merges.
 
     :param specs: the runs: :class:`RunSpec` objects, or another spec class that ``run`` trains (see
         :func:`load_result`; ``benchmarks/state_distractors.py`` and ``driving.py`` have their own).
@@ -509,8 +522,12 @@ def run_sweep(
     :param report: one line about a result, printed for stored and new results.
     :param run: what trains one spec in a worker and writes its ``result.json`` (a picklable, module-level
         function): :func:`train_run`.
-    :param threads: torch threads in each worker (1: two workers fill a 2-core machine).
+    :param threads: torch threads in each worker (1: two workers fill a 2-core machine); ignored with ``ray``,
+        whose ``cpus_per_run`` sets them.
+    :param ray: run on Ray with these options instead of local processes (``workers`` is then ignored: use
+        ``ray.max_concurrent``).
     :return: the results in the order of ``specs``.
+    :raises RuntimeError: with ``ray``, after every other run finished: the runs that failed.
     """
     workers = check_int("workers", workers, minimum=1)
     os.environ[THREADS_VARIABLE] = str(check_int("threads", threads, minimum=1))  # the spawned workers inherit it
@@ -524,7 +541,20 @@ def run_sweep(
             results[spec.folder] = stored
             print(f"[stored] {report(stored)}", flush=True)
     start = time.perf_counter()
-    if todo:
+    if todo and ray is not None:
+        where = ray.address or "a local Ray instance"
+        print(f"{len(todo)} runs to train ({len(results)} stored) on {where}, {ray.cpus_per_run} CPUs per run", flush=True)
+
+        def finished(spec: Any, result: dict[str, Any]) -> None:
+            results[spec.folder] = result
+            elapsed = (time.perf_counter() - start) / 60
+            print(f"[{elapsed:5.1f} min] {report(result)} ({result['seconds'] / 60:.1f} min)", flush=True)
+
+        failures = run_on_ray(todo, run, ray, finished, THREADS_VARIABLE, load_result)
+        if failures:
+            lines = "; ".join(f"{spec.folder}: {str(error).strip().splitlines()[-1]}" for spec, error in failures)
+            raise RuntimeError(f"{len(failures)} of {len(todo)} runs failed (rerun the sweep to retry them): {lines}")
+    elif todo:
         print(f"{len(todo)} runs to train ({len(results)} stored), {workers} workers", flush=True)
         # spawn: each worker gets its own fresh MuJoCo/EGL and torch state (fork would copy the parent's).
         context = multiprocessing.get_context("spawn")

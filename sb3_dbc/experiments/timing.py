@@ -1,10 +1,10 @@
 """Milliseconds per gradient step of several models on the same batch shapes (``benchmarks/update_speed.py``,
 ``baselines_speed.py``).
 
-The models sample from SB3 ``ReplayBuffer``s filled directly with random transitions (:func:`fill_buffer`, spaces
-from :class:`ShapesOnlyEnv`), so only the update is timed. :func:`time_train_steps` interleaves the contenders in
-every round, so that load changes on a shared machine hit them alike; :func:`print_timings` prints the medians and
-their ratio to a baseline contender, the figure to quote.
+The models sample from SB3 replay buffers (``ReplayBuffer``) filled directly with random transitions
+(:func:`fill_buffer`, spaces from :class:`ShapesOnlyEnv`), so only the update is timed. :func:`time_train_steps`
+interleaves the contenders in every round, so that load changes on a shared machine hit them alike;
+:func:`print_timings` prints the medians and their ratio to a baseline contender, the figure to quote.
 """
 
 from __future__ import annotations
