@@ -29,8 +29,8 @@ thread each). Measured in the full sweep (``docs/results/driving/summary.md``, t
 112-116 s per 1000 agent steps once updating for DBCSAC (either discount), 82 s for SAC; 27-28 min per DBCSAC run and
 20.5 min per SAC run, evaluation included; 122.3 min of wall time for the default grid (3 seeds of the three
 learners and the two references). The authors' scale:
-``--image-size 64 128 --batch-size 128 --net-arch 1024 1024 --precision float32``
-(the previous defaults, then with ``--steps 5000``: an estimated 6-12 hours for 3 seeds x 2 methods here).
+``--image-size 64 128 --batch-size 128 --net-arch 1024 1024 --precision float32`` with ``--steps 5000`` (an
+estimated 6-12 hours for 3 seeds x 2 methods here).
 
 After training, each agent drives ``--eval-episodes`` episodes (deterministic policy; episode k starts from
 ``reset(seed=seed + 1000 + k)``, ``--eval-envs`` envs side by side for batched policy calls) and the paper's

@@ -134,14 +134,6 @@ BUILTIN_NAMES = (
     "TypeVar",
     "Union",
 )
-nitpick_ignore = [
-    # sb3_dbc.envs.scene_axes.SceneDistraction's docstring names ``:meth:`info``` of the two axis classes
-    # (ColorDistraction.info, CameraDistraction.info); reported, remove once the docstring names one of them.
-    ("py:meth", "info"),
-    # sb3_dbc.zoo's DBCExperimentManager.checkpoint_freq comment names :func:`resumable_manager`, which is the
-    # private sb3_dbc.cli.commands._resumable_manager; reported, remove once the comment names what exists.
-    ("py:func", "resumable_manager"),
-]
 nitpick_ignore_regex = [
     (r"py:.*", rf"({'|'.join(re.escape(name) for name in THIRD_PARTY_PACKAGES)})(\..*)?"),
     (r"py:.*", rf"({'|'.join(BUILTIN_NAMES)})"),

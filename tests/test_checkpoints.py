@@ -372,9 +372,10 @@ def test_generators_of_any_package_are_found_and_restored():
 
 
 def test_readme_steps_on_a_dmc_env_restore_every_generator(tmp_path):
-    """The README's Python steps (a model with a seed on ``make_dmc_env``, resumed onto a new one): every generator
-    of the saved env is found in the new env, so resuming does not warn. Shimmy's dm-control env overrides
-    ``np_random``; its gymnasium ``_np_random`` exists only after a seeded reset, which the new env has not had."""
+    """The long-runs guide's Python steps (docs/guides/long_runs.md: a model with a seed on ``make_dmc_env``,
+    resumed onto a new one): every generator of the saved env is found in the new env, so resuming does not warn.
+    Shimmy's dm-control env overrides ``np_random``; its gymnasium ``_np_random`` exists only after a seeded reset,
+    which the new env has not had."""
 
     def make_env():
         return sb3_dbc.make_dmc_env("cartpole", "swingup", image_size=32, action_repeat=8, render_quality="fast")

@@ -237,6 +237,8 @@ def extra_arguments(algo: type) -> dict:
 def test_a_methods_options_are_kept_as_attributes_and_reach_its_objective(algo):
     options = method_option_names(algo)
     defaults = {name: inspect.signature(algo.__init__).parameters[name].default for name in options}
+    # An options mapping left out (None) is kept as an empty one, as it is saved with the model.
+    defaults = {name: {} if name.endswith("_kwargs") and value is None else value for name, value in defaults.items()}
     model = algo("MlpPolicy", TinyStateEnv(), **tiny())
     assert {name: getattr(model, name) for name in options} == defaults
     objective_parameters = inspect.signature(algo.objective_class.__init__).parameters

@@ -3,6 +3,7 @@ node, a worker SIGKILLed mid-run. ``make test-ray`` runs these inside a network 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -76,7 +77,7 @@ def test_the_smoke_sweep_on_a_local_ray_then_a_rerun_runs_nothing(tmp_path, caps
 def sleepy_run(spec: RunSpec) -> dict:
     """Stands in for train_run: a few seconds of 'training', then result.json."""
     time.sleep(4)
-    result = {"spec": json.loads(json.dumps(__import__("dataclasses").asdict(spec))), "seconds": 4.0, "final_return": 0.0}
+    result = {"spec": json.loads(json.dumps(dataclasses.asdict(spec))), "seconds": 4.0, "final_return": 0.0}
     Path(spec.folder, "result.json").write_text(json.dumps(result))
     return result
 

@@ -1,1 +1,1 @@
-"""Building blocks shared by the algorithms: encoders, latent dynamics and reward decoder."""
+"""Building blocks shared by the algorithms: encoders, augmentation, precision, argument checks, statistics."""

@@ -417,7 +417,7 @@ class SceneDistraction(gym.Wrapper):
 
     Sits between :class:`~sb3_dbc.envs.wrappers.FlattenDmcState` and
     :class:`~sb3_dbc.envs.wrappers.DmcPixelObservation`. ``info["distraction"]`` holds each axis's
-    :meth:`info` under its name (``"color"``, ``"camera"``).
+    :meth:`ColorDistraction.info` or :meth:`CameraDistraction.info` under its name (``"color"``, ``"camera"``).
 
     :param env: environment whose ``unwrapped.physics`` the axes were built on.
     :param axes: ``(name, distraction)`` pairs, e.g. from :meth:`SceneAxesSpec.build`.

@@ -84,7 +84,8 @@ class DBCExperimentManager(ExperimentManager):
         return hyperparams, OrderedDict(sorted(saved_hyperparams.items()))
 
     #: ``--checkpoint-freq`` (agent steps summed over the envs; 0: off), ``--keep-checkpoints`` and the original
-    #: command line stored in each checkpoint (set by ``sb3-dbc train`` on a subclass, see :func:`resumable_manager`).
+    #: command line stored in each checkpoint (set by ``sb3-dbc train`` on a subclass, see
+    #: ``sb3_dbc.cli.commands._resumable_manager``).
     checkpoint_freq: int = 0
     keep_checkpoints: int | None = 2
     command_argv: list[str] | None = None
