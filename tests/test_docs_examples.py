@@ -1,4 +1,4 @@
-"""Every Python block of the README and of the documentation guides runs, so an example cannot drift from the code.
+"""Every Python block of the README and of the documentation pages runs, so an example cannot drift from the code.
 
 The blocks of one page run in order in one namespace, as a reader pastes them into one Python session, in a
 temporary working directory. They run at tiny sizes (:func:`tiny_sizes`): 40 px images rendered fast, 20-step
@@ -24,7 +24,7 @@ import sb3_dbc.envs
 import sb3_dbc.envs.dmc
 
 REPO = Path(__file__).resolve().parents[1]
-PAGES = [REPO / "README.md", REPO / "docs" / "index.md", *sorted((REPO / "docs" / "guides").glob("*.md"))]
+PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md")), *sorted((REPO / "docs" / "guides").glob("*.md"))]
 # A fence at any indent (inside a list item too), optionally preceded by the marker line.
 BLOCK = re.compile(
     r"^(?:[ ]*<!-- docs-test: (?P<mode>[\w-]+)(?P<reason>[^>]*)-->\n)?(?P<indent>[ ]*)```python\n(?P<code>.*?)^(?P=indent)```",
