@@ -83,7 +83,7 @@ from sb3_dbc.common.checks import check_choice, check_int
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
 from sb3_dbc.envs.distractor_registry import DISTRACTORS
 from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
-from sb3_dbc.experiments.sweep import CPU_MODEL_KWARGS, METHOD_LABELS, limit_threads, merge_kwargs, sweep_header
+from sb3_dbc.experiments.sweep import CPU_MODEL_KWARGS, METHOD_LABELS, merge_kwargs, prepare_run_process, sweep_header
 from sb3_dbc.experiments.sweep import restore_published as restore_published  # the tests put published runs back with it
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "driving"
@@ -286,7 +286,7 @@ def _curve_callback(spec: DrivingRunSpec, learning_starts: int) -> Any:
 
 def train_driving_run(spec: DrivingRunSpec) -> dict[str, Any]:
     """Train (learners), evaluate and write ``<folder>/result.json``; return the result (run in a sweep worker)."""
-    limit_threads()
+    prepare_run_process()
     folder = Path(spec.folder)
     folder.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
@@ -517,7 +517,7 @@ def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_arguments(argv)
-    limit_threads()
+    prepare_run_process()
     # The committed runs belong to the default folder only.
     restore = Path(args.output).resolve() == OUTPUT.resolve()
     grid = BenchmarkGrid(make_specs(args), report, run=train_driving_run, published_runs=PUBLISHED / "runs", restore=restore)

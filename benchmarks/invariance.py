@@ -40,7 +40,7 @@ from sb3_dbc.experiments.sweep import (
     METHOD_LABELS,
     RunSpec,
     add_common_arguments,
-    limit_threads,
+    prepare_run_process,
     run_sweep,
 )
 
@@ -92,7 +92,7 @@ def score_backgrounds_own_policy(model: Any, spec: RunSpec) -> dict[str, Any]:
 
 def score_saved_runs(folder: Path, actions: str = "random") -> list[dict[str, Any]]:
     """Score the saved models of another sweep (e.g. ``distractor_control.py``'s natural-video runs) in this process."""
-    limit_threads()
+    prepare_run_process()
     results = []
     for path in sorted(folder.glob("*/result.json")):
         result = json.loads(path.read_text())

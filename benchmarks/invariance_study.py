@@ -46,7 +46,7 @@ import numpy as np
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
 from sb3_dbc.envs import distractors
 from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
-from sb3_dbc.experiments.sweep import METHOD_LABELS, METHODS, RunSpec, limit_threads, sweep_header
+from sb3_dbc.experiments.sweep import METHOD_LABELS, METHODS, RunSpec, prepare_run_process, sweep_header
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "invariance_study"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "invariance_study"
@@ -518,7 +518,7 @@ def main() -> None:
         args.variants = [variant for variant in args.variants if variant in ("sac", "dbcsac")] or args.variants[:1]
         args.output = str(Path(args.output) / "quick")
     output = Path(args.output)
-    limit_threads()
+    prepare_run_process()
     probes = {task: build_probes(task, args.image_size, output / "probes") for task in args.tasks}
     grid = BenchmarkGrid(make_specs(args, probes), report, published_runs=PUBLISHED / "runs", name=run_name)
     grid.restore = not args.quick

@@ -13,7 +13,8 @@ the ratio to SB3's SAC. A second table times the pieces of the loop on their own
 one 10-episode evaluation (the benchmark evaluates 10 times per run).
 
 Run: ``python benchmarks/loop_speed.py`` (``--threads 1`` by default, as each run of a sweep gets; ``--quick`` for a
-smoke run; ``--float32`` to time our methods in float32 too).
+smoke run; ``--float32`` to time our methods in float32 too; ``--allocator default`` for glibc's malloc defaults, see
+:mod:`sb3_dbc.common.allocator`).
 """
 
 from __future__ import annotations
@@ -27,8 +28,10 @@ import torch as th
 from stable_baselines3 import SAC
 
 from sb3_dbc import DBCSAC, EncoderSAC, make_dmc_env
+from sb3_dbc.common.allocator import tune_cpu_allocator
 from sb3_dbc.common.precision import bf16_supported
 from sb3_dbc.experiments.sweep import DRQ_KWARGS, LoopProfile, describe_machine, merge_kwargs
+from sb3_dbc.experiments.timing import ALLOCATORS
 
 ACTION_REPEAT = 8
 #: The benchmark's scale (benchmarks/planet100k.py's PLANET_MODEL_KWARGS, with a replay buffer sized to this run).
@@ -97,7 +100,15 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=10, help="episodes of the timed evaluation")
     parser.add_argument("--float32", action="store_true", help="also time our methods in float32")
     parser.add_argument("--quick", action="store_true", help="smoke run: 48 px, tiny warm-up, one round")
+    parser.add_argument(
+        "--allocator",
+        choices=ALLOCATORS,
+        default="tuned",
+        help="glibc's malloc as the sb3-dbc command line and sweeps run it (tuned, sb3_dbc.common.allocator) or its defaults",
+    )
     args = parser.parse_args()
+    if args.allocator == "tuned":
+        tune_cpu_allocator()
     if args.quick:
         args.image_size, args.warmup, args.learning_starts, args.steps, args.rounds = 48, 40, 30, 3, 1
         args.env_steps, args.eval_episodes = 5, 1
@@ -109,7 +120,8 @@ def main() -> None:
     baseline = statistics.median(timings["SB3 SAC CnnPolicy"]["ms"])
     agent_steps = 100_000 // ACTION_REPEAT
     print(
-        f"torch {th.__version__}, {args.threads} thread(s), {describe_machine()}; cartpole-swingup {args.image_size}x"
+        f"torch {th.__version__}, {args.threads} thread(s), {args.allocator} malloc, {describe_machine()}; "
+        f"cartpole-swingup {args.image_size}x"
         f"{args.image_size}, 3 frames, action repeat {ACTION_REPEAT}; batch 128; {args.rounds} rounds x {args.steps} "
         f"agent steps after {args.warmup} warm-up steps"
     )

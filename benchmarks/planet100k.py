@@ -44,7 +44,7 @@ from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_alo
 from sb3_dbc.envs import distractors
 from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
 from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
-from sb3_dbc.experiments.sweep import METHOD_LABELS, RunSpec, describe_machine, limit_threads, sweep_header
+from sb3_dbc.experiments.sweep import METHOD_LABELS, RunSpec, describe_machine, prepare_run_process, sweep_header
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "planet100k"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "planet100k"
@@ -346,7 +346,7 @@ def main() -> None:
         args.seeds, args.image_size, args.env_steps, args.eval_every, args.eval_episodes = args.seeds[:1], 32, 1600, 800, 1
         args.output = str(Path(args.output) / "quick")
     output = Path(args.output)
-    limit_threads()
+    prepare_run_process()
     grid = BenchmarkGrid(make_specs(args), report, published_runs=PUBLISHED / "runs", name=run_name, restore=not args.quick)
     results, wall = collect_results(grid, args)
     header = sweep_header(results, len(grid.specs), args.workers, wall)

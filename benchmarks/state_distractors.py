@@ -44,7 +44,7 @@ from typing import Any
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
 from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, write_summary
-from sb3_dbc.experiments.sweep import METHOD_KWARGS, METHOD_LABELS, describe_machine, limit_threads
+from sb3_dbc.experiments.sweep import METHOD_KWARGS, METHOD_LABELS, describe_machine, prepare_run_process
 
 #: Default output folder, found from this file so that the script runs from any working directory.
 OUTPUT = Path(__file__).resolve().parent / "output" / "state_distractors"
@@ -130,7 +130,7 @@ def scores(encoder: Any, wrapper: Any, states: Any) -> dict[str, float]:
 
 def train_state_run(spec: StateRunSpec) -> dict[str, Any]:
     """Score the untrained encoder, train, evaluate, score again; write ``<folder>/result.json`` (run in a worker)."""
-    limit_threads()
+    prepare_run_process()
     import copy
 
     from stable_baselines3.common.callbacks import BaseCallback

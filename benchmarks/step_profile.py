@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import subprocess
 import sys
 from collections import defaultdict
 from typing import Any
@@ -37,9 +36,10 @@ from stable_baselines3.common.logger import configure
 from torch.profiler import ProfilerActivity, profile, record_function
 
 from sb3_dbc import DBCSAC
+from sb3_dbc.common.allocator import tune_cpu_allocator
 from sb3_dbc.common.precision import autocast, bf16_supported
 from sb3_dbc.experiments.sweep import describe_machine
-from sb3_dbc.experiments.timing import ShapesOnlyEnv, fill_buffer
+from sb3_dbc.experiments.timing import ALLOCATORS, ShapesOnlyEnv, fill_buffer, run_child
 
 KINDS = ("convolutions forward", "convolutions backward", "matrix products", "optimizers", "casts and copies", "gather")
 PHASES = ("critic forward and target", "objective forward", "backward and steps", "actor and temperature", "targets")
@@ -158,26 +158,33 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--isa", default=None, help="also profile under ONEDNN_MAX_CPU_ISA=ISA (a fresh process)")
+    parser.add_argument(
+        "--allocator",
+        choices=ALLOCATORS,
+        default="tuned",
+        help="glibc's malloc as the sb3-dbc command line runs it (tuned, sb3_dbc.common.allocator) or its defaults",
+    )
     parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # the child's output
     parser.add_argument("--quick", action="store_true", help="smoke run: 48 px, batch 16, hidden 64, one step")
     args = parser.parse_args()
     if args.quick:
         args.image_size, args.batch_size, args.hidden, args.transitions, args.warmup, args.steps = 48, 16, 64, 40, 1, 1
+    if args.allocator == "tuned":
+        tune_cpu_allocator()
     if args.json:
         print(json.dumps(run(args)))
         return
     print(
-        f"torch {th.__version__}, {args.threads} thread(s), {describe_machine()}; batch {args.batch_size}, obs 9x"
+        f"torch {th.__version__}, {args.threads} thread(s), {args.allocator} malloc, {describe_machine()}; "
+        f"batch {args.batch_size}, obs 9x"
         f"{args.image_size}x{args.image_size}, 6-d actions, DBCSAC hidden {args.hidden}; {args.steps} profiled steps"
     )
     default = os.environ.get("ONEDNN_MAX_CPU_ISA", "default ISA")
     columns = {default: run(args)}
     if args.isa:
-        command = [sys.executable, __file__, "--json", *[arg for arg in sys.argv[1:] if arg != "--isa" and arg != args.isa]]
-        output = subprocess.run(
-            command, env={**os.environ, "ONEDNN_MAX_CPU_ISA": args.isa}, capture_output=True, text=True, check=True
-        ).stdout
-        columns[f"ONEDNN_MAX_CPU_ISA={args.isa}"] = json.loads(output.strip().splitlines()[-1])
+        columns[f"ONEDNN_MAX_CPU_ISA={args.isa}"] = run_child(
+            __file__, [*sys.argv[1:], "--json"], {"ONEDNN_MAX_CPU_ISA": args.isa}
+        )
     print_tables(columns)
 
 

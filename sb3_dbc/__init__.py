@@ -23,6 +23,7 @@ from sb3_dbc.baselines import (  # noqa: E402
 )
 from sb3_dbc.buffers import DictFrameStackReplayBuffer, FrameStackReplayBuffer  # noqa: E402
 from sb3_dbc.checkpoints import ResumableCheckpoint, resume  # noqa: E402
+from sb3_dbc.common.allocator import tune_cpu_allocator  # noqa: E402
 from sb3_dbc.common.torch_layers import DBCEncoder  # noqa: E402
 from sb3_dbc.dbc import DBCSAC  # noqa: E402
 from sb3_dbc.envs import make_dmc_env, make_highway_env, split_video_files  # noqa: E402  (also registers the sb3_dbc/... env ids)
@@ -56,4 +57,5 @@ __all__ = [
     "resume",
     "split_video_files",
     "transfer_encoder",
+    "tune_cpu_allocator",
 ]

@@ -171,3 +171,66 @@ def test_sweep_header_counts_runs_and_names_the_wall_time_only_when_it_trained()
     assert trained.endswith(", 2 runs at a time.")
     summarised = sweep.sweep_header(results, 5, workers=2, wall_minutes=None)
     assert "summarised from the stored runs" in summarised and "wall time" not in summarised
+
+
+# A timing script whose "measure" reports which allocator and ISA its process ran under, as fake timings.
+SETTINGS_SCRIPT = """
+import os, sys
+sys.path.insert(0, {root!r})
+from sb3_dbc.experiments import timing
+
+def measure(args):
+    if args.flops:
+        print("counted once")
+    isa = os.environ.get("ONEDNN_MAX_CPU_ISA", "")
+    tuned = 10.0 if args.allocator == "tuned" else 20.0
+    return {{"base": [tuned, tuned], "other": [3 * tuned + (1.0 if isa else 0.0)] * 2}}
+
+timing.timing_main(measure, "base", lambda args: "fake", __file__, "d", steps=1, transitions=1,
+                   extra=lambda parser: parser.add_argument("--flops", action="store_true"),
+                   first_setting_only=["--flops"])
+"""
+
+
+def test_timing_main_times_each_setting_in_its_own_process_and_prints_them_side_by_side(tmp_path, capsys):
+    script = tmp_path / "fake_speed.py"
+    script.write_text(SETTINGS_SCRIPT.format(root=str(Path(__file__).resolve().parents[1])))
+    results = timing.timing_main(
+        lambda args: pytest.fail("the parent measures nothing"),
+        "base",
+        lambda args: "fake",
+        str(script),
+        "d",
+        steps=1,
+        transitions=1,
+        extra=lambda parser: parser.add_argument("--flops", action="store_true"),
+        argv=["--isa", "AVX2", "--allocator", "default", "--flops"],
+        first_setting_only=["--flops"],
+    )
+    assert list(results) == ["default ISA, default malloc", "AVX2, default malloc"]
+    out = capsys.readouterr().out
+    assert out.count("counted once") == 1  # --flops went to the first setting's process only
+    assert "\ndefault ISA, default malloc:" in out and "\nAVX2, default malloc (ONEDNN_MAX_CPU_ISA=AVX2):" in out
+    side_by_side = out[out.index("each setting in its own process") :].splitlines()
+    assert side_by_side[2].split()[0] == "base" and side_by_side[2].count("(1.00)") == 2
+    # the other contender: 3x the base, plus the 1 ms of the process where ONEDNN_MAX_CPU_ISA was set
+    assert side_by_side[3].split()[1:] == ["60.0", "(3.00)", "61.0", "(3.05)"]
+
+
+def test_timing_settings_cross_the_isas_with_the_allocators():
+    args = argparse.Namespace(isa="AVX2", allocator="both")
+    settings = timing.timing_settings(args)
+    assert [(label, env, allocator) for label, env, allocator in settings] == [
+        ("default ISA, tuned malloc", {}, "tuned"),
+        ("default ISA, default malloc", {}, "default"),
+        ("AVX2, tuned malloc", {"ONEDNN_MAX_CPU_ISA": "AVX2"}, "tuned"),
+        ("AVX2, default malloc", {"ONEDNN_MAX_CPU_ISA": "AVX2"}, "default"),
+    ]
+    assert timing.timing_settings(argparse.Namespace(isa=None, allocator="tuned")) == [
+        ("default ISA, tuned malloc", {}, "tuned")
+    ]
+
+
+def test_a_timing_child_takes_one_allocator():
+    with pytest.raises(SystemExit):
+        timing.parse_timing_arguments("d", steps=1, transitions=1, argv=["--child-json", "--allocator", "both"])

@@ -68,6 +68,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if command not in COMMANDS:
         print(f"{PROG}: error: unknown command {command!r}; commands: {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
+    from sb3_dbc.common.allocator import tune_cpu_allocator
+
+    tune_cpu_allocator()  # the command owns its process: freed tensors stay for the next gradient step
     try:
         return COMMANDS[command](rest)
     except CLIError as error:

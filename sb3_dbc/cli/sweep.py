@@ -54,7 +54,7 @@ from sb3_dbc.cli.commands import (
 )
 from sb3_dbc.experiments.benchmark_cli import add_ray_arguments, ray_options
 from sb3_dbc.experiments.ray_backend import ATTEMPTS_FILE, import_ray
-from sb3_dbc.experiments.sweep import THREADS_VARIABLE, limit_threads, run_sweep
+from sb3_dbc.experiments.sweep import THREADS_VARIABLE, prepare_run_process, run_sweep
 
 #: The keys of a sweep file, and of one of its methods.
 SWEEP_KEYS = ("methods", "envs", "seeds", "n_timesteps", "grid", "eval_freq", "eval_episodes")
@@ -308,7 +308,7 @@ def train_zoo_run(spec: ZooRunSpec, checkpoint_freq: int = 0, device: str = "aut
     """
     from sb3_dbc.checkpoints import complete_checkpoints
 
-    limit_threads()
+    prepare_run_process()
     threads = int(os.environ.get(THREADS_VARIABLE, "1"))
     folder = Path(spec.folder)
     complete = complete_checkpoints(folder / "checkpoints") if checkpoint_freq > 0 else []

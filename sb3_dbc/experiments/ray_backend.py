@@ -140,7 +140,7 @@ def _execute(
     variable: str,
 ) -> dict[str, Any]:
     """One attempt of one run, inside a Ray worker: the torch threads, the attempt's note, the run, its files."""
-    os.environ[variable] = str(threads)  # read by limit_threads() in the run
+    os.environ[variable] = str(threads)  # read by prepare_run_process() in the run
     os.environ["OMP_NUM_THREADS"] = str(threads)
     os.environ.setdefault("MUJOCO_GL", "egl")
     folder = Path(spec.folder)

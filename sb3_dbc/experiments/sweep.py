@@ -35,6 +35,7 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from sb3_dbc.common.allocator import tune_cpu_allocator
 from sb3_dbc.common.checks import check_choice, check_int
 from sb3_dbc.experiments.ray_backend import RayOptions, run_on_ray
 
@@ -173,7 +174,9 @@ class RunSpec:
 THREADS_VARIABLE = "SB3_DBC_SWEEP_THREADS"
 
 
-def limit_threads() -> None:
+def prepare_run_process() -> None:
+    """Set up a process that trains runs: its torch threads (``SB3_DBC_SWEEP_THREADS``, default 1), MuJoCo's EGL
+    backend, OpenCV on one thread, and the tuned CPU allocator (:func:`~sb3_dbc.common.allocator.tune_cpu_allocator`)."""
     # One thread per worker by default: two workers on two cores beat two workers fighting over four threads.
     threads = int(os.environ.get(THREADS_VARIABLE, "1"))
     if THREADS_VARIABLE in os.environ:
@@ -185,6 +188,7 @@ def limit_threads() -> None:
 
     th.set_num_threads(threads)
     cv2.setNumThreads(1)
+    tune_cpu_allocator()  # each run owns its process (sb3_dbc.common.allocator)
 
 
 def merge_kwargs(*layers: dict[str, Any]) -> dict[str, Any]:
@@ -338,7 +342,7 @@ class LoopProfile:
 def train_run(spec: RunSpec) -> dict[str, Any]:
     """Train one run, evaluate it and write ``<folder>/result.json``; return the result. A spec with
     ``checkpoint_freq`` continues from its newest checkpoint if an earlier call was killed."""
-    limit_threads()
+    prepare_run_process()
     import importlib
 
     import numpy as np

@@ -5,15 +5,23 @@ The models sample from SB3 replay buffers (``ReplayBuffer``) filled directly wit
 (:func:`fill_buffer`, spaces from :class:`ShapesOnlyEnv`), so only the update is timed. :func:`time_train_steps`
 interleaves the contenders in every round, so that load changes on a shared machine hit them alike;
 :func:`print_timings` prints the medians and their ratio to a baseline contender, the figure to quote.
+
+Settings that a process reads once (oneDNN's ``ONEDNN_MAX_CPU_ISA``, the C library's allocator,
+:mod:`sb3_dbc.common.allocator`) cannot be switched inside one process, so :func:`timing_main` times each setting in
+a fresh process of the same script (:func:`run_child`) and prints their tables and ratios side by side.
 """
 
 from __future__ import annotations
 
 import argparse
-import platform
+import json
+import os
 import statistics
+import subprocess
+import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -22,7 +30,18 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 
-__all__ = ["ShapesOnlyEnv", "fill_buffer", "parse_timing_arguments", "print_timings", "time_train_steps"]
+__all__ = [
+    "ShapesOnlyEnv",
+    "fill_buffer",
+    "parse_timing_arguments",
+    "print_timings",
+    "run_child",
+    "time_train_steps",
+    "timing_main",
+]
+
+#: ``--allocator`` choices: glibc's malloc as sb3-dbc's command line and sweeps tune it, or glibc's defaults.
+ALLOCATORS = ("tuned", "default")
 
 
 class ShapesOnlyEnv(gym.Env):
@@ -78,12 +97,25 @@ def parse_timing_arguments(
     parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads (default: torch's choice)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--quick", action="store_true", help="smoke run: 48x48 images, 2 rounds of 2 steps")
+    parser.add_argument(
+        "--isa", default=None, help="also time under ONEDNN_MAX_CPU_ISA=ISA, e.g. AVX512_CORE_BF16 (a CPU without AMX)"
+    )
+    parser.add_argument(
+        "--allocator",
+        choices=(*ALLOCATORS, "both"),
+        default="both",
+        help="glibc's malloc tuned as sb3-dbc's CLI and sweeps run it (sb3_dbc.common.allocator), its defaults, or "
+        "both side by side (default)",
+    )
+    parser.add_argument("--child-json", action="store_true", help=argparse.SUPPRESS)  # one setting's timings as JSON
     extra(parser)
     args = parser.parse_args(None if argv is None else list(argv))
     if args.quick:
         args.image_size, args.rounds, args.steps, args.transitions = 48, 2, 2, 200
     if args.threads is not None:
         th.set_num_threads(args.threads)
+    if args.child_json and args.allocator not in ALLOCATORS:
+        parser.error(f"a timing child takes one allocator ({', '.join(ALLOCATORS)}), not {args.allocator!r}")
     return args
 
 
@@ -102,8 +134,10 @@ def time_train_steps(contenders: dict[str, Any], args: argparse.Namespace) -> di
 
 def print_timings(per_step: dict[str, list[float]], baseline_name: str, args: argparse.Namespace, model_note: str) -> None:
     """Print the machine, the shapes, and each contender's median/min ms per step and ratio to ``baseline_name``."""
+    from sb3_dbc.experiments.sweep import describe_machine
+
     print(
-        f"torch {th.__version__}, {th.get_num_threads()} threads, {platform.processor() or platform.machine()}, "
+        f"torch {th.__version__}, {th.get_num_threads()} threads, {describe_machine()}, "
         f"device {args.device}; batch {args.batch_size}, obs {args.channels}x{args.image_size}x{args.image_size}, "
         f"{args.action_dim}-d actions, {model_note}; {args.rounds} rounds x {args.steps} steps"
     )
@@ -114,3 +148,91 @@ def print_timings(per_step: dict[str, list[float]], baseline_name: str, args: ar
     for name, times in per_step.items():
         median = statistics.median(times)
         print(f"{name:<{width}} {median:>15.1f} {min(times):>12.1f} {median / baseline:>{len(ratio_header) + 2}.2f}")
+
+
+def run_child(script: str, argv: Sequence[str], env: dict[str, str] | None = None) -> Any:
+    """Run ``script`` with ``argv`` in a fresh Python process (with ``env`` added to the environment) and return the
+    JSON value its last line of output holds. A failing child raises ``RuntimeError`` with its stderr's tail."""
+    completed = subprocess.run(
+        [sys.executable, script, *argv], env={**os.environ, **(env or {})}, capture_output=True, text=True
+    )
+    if completed.returncode != 0:
+        raise RuntimeError(f"{Path(script).name} {' '.join(argv)} failed:\n{completed.stderr[-3000:]}")
+    *printed, result = completed.stdout.strip().splitlines()
+    if printed:
+        print("\n".join(printed))  # what the child printed besides its result
+    return json.loads(result)
+
+
+def timing_settings(args: argparse.Namespace) -> list[tuple[str, dict[str, str], str]]:
+    """The settings to time, each ``(label, environment additions, allocator)``: the ISA the process has (and
+    ``--isa``'s), each with the allocators of ``--allocator``."""
+    default_isa = os.environ.get("ONEDNN_MAX_CPU_ISA", "default ISA")
+    isas: list[tuple[str, dict[str, str]]] = [(default_isa, {})]
+    if args.isa:
+        isas.append((args.isa, {"ONEDNN_MAX_CPU_ISA": args.isa}))
+    allocators = ALLOCATORS if args.allocator == "both" else (args.allocator,)
+    return [(f"{isa}, {allocator} malloc", env, allocator) for isa, env in isas for allocator in allocators]
+
+
+def timing_main(
+    measure: Callable[[argparse.Namespace], dict[str, list[float]]],
+    baseline_name: str,
+    model_note: Callable[[argparse.Namespace], str],
+    script: str,
+    description: str,
+    steps: int,
+    transitions: int,
+    extra: Callable[[argparse.ArgumentParser], Any] = lambda _: None,
+    argv: Sequence[str] | None = None,
+    first_setting_only: Sequence[str] = (),
+) -> dict[str, dict[str, list[float]]]:
+    """A timing script's ``main``: each setting of :func:`timing_settings` timed by ``measure`` in a fresh process of
+    ``script``, its table printed, then the ratios of every setting side by side.
+
+    :param measure: builds the contenders from the arguments and returns :func:`time_train_steps`' timings.
+    :param baseline_name: the contender the ratios are to.
+    :param model_note: the arguments -> the models' description in the table's header.
+    :param script: the script's file (``__file__``), run again for each setting.
+    :param first_setting_only: flags (without values) passed to the first setting's process only, e.g. one that prints
+        what does not depend on the setting.
+    :return: the timings per setting (in a child process, the one setting it timed, also printed as JSON).
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parse_timing_arguments(description, steps, transitions, extra, argv)
+    if args.child_json:
+        if args.allocator == "tuned":
+            from sb3_dbc.common.allocator import tune_cpu_allocator
+
+            tune_cpu_allocator()
+        per_step = measure(args)
+        print(json.dumps(per_step))
+        return {args.allocator: per_step}
+    results: dict[str, dict[str, list[float]]] = {}
+    for index, (label, env, allocator) in enumerate(timing_settings(args)):
+        child_argv = argv if index == 0 else [arg for arg in argv if arg not in first_setting_only]
+        # The child's later flags win: it times this one setting.
+        results[label] = run_child(script, [*child_argv, "--child-json", "--allocator", allocator], env)
+        isa = env.get("ONEDNN_MAX_CPU_ISA")
+        print(f"\n{label}{f' (ONEDNN_MAX_CPU_ISA={isa})' if isa else ''}:")
+        print_timings(results[label], baseline_name, args, model_note(args))
+    if len(results) > 1:
+        print_ratios_side_by_side(results, baseline_name)
+    return results
+
+
+def print_ratios_side_by_side(results: dict[str, dict[str, list[float]]], baseline_name: str) -> None:
+    """One row per contender: its median ms/step and ratio to ``baseline_name`` under each setting."""
+    labels = list(results)
+    names = list(results[labels[0]])
+    width = max(len(name) for name in names) + 2
+    columns = [max(len(label), 18) for label in labels]
+    print(f"\nmedian ms/step (ratio to {baseline_name}), each setting in its own process:")
+    print(f"{'contender':<{width}}" + "".join(f" {label:>{column}}" for label, column in zip(labels, columns, strict=True)))
+    for name in names:
+        cells = []
+        for label, column in zip(labels, columns, strict=True):
+            per_step = results[label]
+            median = statistics.median(per_step[name])
+            cells.append(f" {f'{median:.1f} ({median / statistics.median(per_step[baseline_name]):.2f})':>{column}}")
+        print(f"{name:<{width}}" + "".join(cells))
