@@ -234,3 +234,54 @@ def test_timing_settings_cross_the_isas_with_the_allocators():
 def test_a_timing_child_takes_one_allocator():
     with pytest.raises(SystemExit):
         timing.parse_timing_arguments("d", steps=1, transitions=1, argv=["--child-json", "--allocator", "both"])
+
+
+def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
+    folder = tmp_path / "run"
+    handle = sweep.lock_run_folder(folder)
+    with pytest.raises(RuntimeError, match=rf"{folder} is being trained by another process \(pid {os.getpid()} on "):
+        sweep.lock_run_folder(folder)
+    sweep.unlock_run_folder(handle)
+    assert not (folder / sweep.LOCK_FILE).exists()
+    sweep.unlock_run_folder(sweep.lock_run_folder(folder))  # free again
+
+
+ORPHAN_SWEEP = """
+import multiprocessing, os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+sys.path.insert(0, {root!r})
+from sb3_dbc.experiments.sweep import exit_with_the_sweep
+
+def long_run(pid_file):
+    open(pid_file, "w").write(str(os.getpid()))
+    time.sleep(120)
+
+if __name__ == "__main__":
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=context, initializer=exit_with_the_sweep, initargs=(os.getpid(), 0.2)) as pool:
+        pool.submit(long_run, sys.argv[1]).result()
+"""
+
+
+def test_the_workers_of_a_killed_sweep_stop_instead_of_training_on(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script, pid_file = tmp_path / "sweep.py", tmp_path / "worker.pid"
+    script.write_text(ORPHAN_SWEEP.format(root=str(Path(__file__).resolve().parents[1])))
+    driver = subprocess.Popen([sys.executable, str(script), str(pid_file)])
+    deadline = time.monotonic() + 60
+    while not (pid_file.exists() and pid_file.read_text()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    worker = int(pid_file.read_text())
+    driver.send_signal(signal.SIGKILL)
+    driver.wait()
+    deadline = time.monotonic() + 15
+    while Path(f"/proc/{worker}").exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    alive = Path(f"/proc/{worker}").exists() and "Z" not in Path(f"/proc/{worker}/stat").read_text().split()[2]
+    if alive:
+        os.kill(worker, signal.SIGKILL)
+    assert not alive, "the worker outlived its sweep"

@@ -2,10 +2,10 @@
 
 import numpy as np
 import torch as th
+from benchmark_modules import load_benchmark
 from stable_baselines3.common.buffers import ReplayBuffer
 from torch.utils.flop_counter import FlopCounterMode
 
-from benchmark_modules import load_benchmark
 from sb3_dbc import DBCSAC
 from sb3_dbc.experiments.timing import ShapesOnlyEnv, fill_buffer
 

@@ -504,6 +504,75 @@ def restore_published(specs: Sequence[Any], published: str | os.PathLike, name: 
     return restored
 
 
+#: The file in a run's folder that the process training it holds locked.
+LOCK_FILE = ".training.lock"
+
+
+def lock_run_folder(folder: str | Path) -> Any:
+    """Lock ``folder`` for this process's training (an exclusive ``flock`` on ``<folder>/.training.lock``, which the
+    kernel releases when the process ends, however it ends). Without ``fcntl`` (Windows) nothing is locked.
+
+    :return: the open lock file: keep it open while training, then :func:`unlock_run_folder`.
+    :raises RuntimeError: if another process holds the lock (the message names the folder and that process).
+    """
+    try:
+        import fcntl
+    except ImportError:  # Windows
+        return None
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    handle = open(folder / LOCK_FILE, "a+")  # noqa: SIM115 (held open for the whole run)
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        holder = handle.read().strip() or "a process"
+        handle.close()
+        raise RuntimeError(
+            f"{folder} is being trained by another process ({holder}): stop it or let it finish before training this "
+            "run again (two trainers would write over each other's checkpoints and learning curve)"
+        ) from None
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"pid {os.getpid()} on {platform.node()}")
+    handle.flush()
+    return handle
+
+
+def unlock_run_folder(handle: Any) -> None:
+    """Release a lock of :func:`lock_run_folder` and remove its file."""
+    if handle is None:
+        return
+    Path(handle.name).unlink(missing_ok=True)
+    handle.close()
+
+
+def run_locked(run: Callable[[Any], dict[str, Any]], spec: Any) -> dict[str, Any]:
+    """``run(spec)`` holding the lock of the spec's folder (:func:`lock_run_folder`), as the local sweep's workers
+    call it: a second trainer of the same run (a sweep started twice, or a worker left over from a killed sweep) is
+    refused instead of writing into the run's folder too."""
+    handle = lock_run_folder(spec.folder)
+    try:
+        return run(spec)
+    finally:
+        unlock_run_folder(handle)
+
+
+def exit_with_the_sweep(sweep_pid: int, interval: float = 2.0) -> None:
+    """The local sweep's worker initializer: end this worker once the sweep process that started it is gone (killed,
+    or its terminal closed). A spawned worker outlives a killed parent and would go on training; a new sweep would
+    then train the same run beside it. The run's newest checkpoint stays, and the next sweep resumes from it."""
+    import threading
+
+    def watch() -> None:
+        while os.getppid() == sweep_pid:
+            time.sleep(interval)
+        print(f"sweep process {sweep_pid} is gone: this worker stops (the run resumes from its checkpoint)", flush=True)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-the-sweep", daemon=True).start()
+
+
 def run_sweep(
     specs: Sequence[Any],
     workers: int,
@@ -562,8 +631,10 @@ def run_sweep(
         print(f"{len(todo)} runs to train ({len(results)} stored), {workers} workers", flush=True)
         # spawn: each worker gets its own fresh MuJoCo/EGL and torch state (fork would copy the parent's).
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = {pool.submit(run, spec): spec for spec in todo}
+        with ProcessPoolExecutor(
+            max_workers=workers, mp_context=context, initializer=exit_with_the_sweep, initargs=(os.getpid(),)
+        ) as pool:
+            futures = {pool.submit(run_locked, run, spec): spec for spec in todo}
             for future in as_completed(futures):
                 result = future.result()
                 results[futures[future].folder] = result
