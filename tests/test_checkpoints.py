@@ -27,7 +27,7 @@ from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import sb3_dbc
-from sb3_dbc import DBCSAC, ResumableCheckpoint
+from sb3_dbc import DBCSAC, ObjectiveSAC, ResumableCheckpoint
 from sb3_dbc.buffers import FrameStackReplayBuffer
 from sb3_dbc.checkpoints import (
     CheckpointError,
@@ -39,6 +39,7 @@ from sb3_dbc.checkpoints import (
     start_fresh_episode,
     write_checkpoint,
 )
+from sb3_dbc.objective_sac.optimizers import model_optimizers
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -74,17 +75,11 @@ def parameters(model) -> dict[str, th.Tensor]:
 
 
 def optimizer_states(model) -> list[dict]:
-    names = ["actor.optimizer", "critic.optimizer", "ent_coef_optimizer"]
-    if hasattr(model.policy, "encoder_optimizer"):
-        names += ["policy.encoder_optimizer", "policy.aux_optimizer"]
-    states = []
-    for name in names:
-        owner = model
-        for part in name.split("."):
-            owner = getattr(owner, part)
-        if owner is not None:
-            states.append(owner.state_dict())
-    return states
+    """Every optimizer's state: ours from the optimizer table (a group added to it is checked too), SB3 SAC's own."""
+    if isinstance(model, ObjectiveSAC):
+        return [optimizer.state_dict() for optimizer in model_optimizers(model).values()]
+    optimizers = [model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer]
+    return [optimizer.state_dict() for optimizer in optimizers if optimizer is not None]
 
 
 def assert_same_training_state(resumed, reference) -> None:

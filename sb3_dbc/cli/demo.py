@@ -118,6 +118,7 @@ def _run_demo(args: argparse.Namespace, output: Path, logs: Path) -> int:
         "--algo", "dbcsac", "--env", args.env, "-conf", args.conf_file, "-f", str(logs),
         "--eval-freq", str(args.eval_freq), "--eval-episodes", str(args.eval_episodes), "--seed", str(args.seed),
         "-n", str(args.n_timesteps), "--log-interval", "4", "--num-threads", str(args.num_threads),
+        "--device", "cpu",  # a CPU-sized run, and the summary says so (rl_zoo3's default would pick a GPU)
     ]  # fmt: skip
     print(f"[demo] {PROG} train {' '.join(train_argv)}", flush=True)
     train_command(train_argv)
