@@ -15,6 +15,17 @@ where ``P`` is a diagonal-Gaussian latent dynamics model and ``W2`` has the clos
 import torch as th
 from torch.nn import functional as F
 
+__all__ = [
+    "DBC_LOSS_FORMS",
+    "batch_discount",
+    "bisimulation_loss",
+    "gaussian_w2",
+    "gaussian_w2_per_dim",
+    "reward_loss",
+    "safe_sqrt",
+    "transition_loss",
+]
+
 #: The two forms of DBC's loss that :func:`bisimulation_loss` computes (its ``distance`` argument). The distances
 #: ``DBCSAC(bisim_distance=...)`` accepts are the table :data:`sb3_dbc.objectives.distances.BISIM_DISTANCES`.
 DBC_LOSS_FORMS = ("l1", "smooth_l1_per_dim")

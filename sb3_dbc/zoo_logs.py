@@ -30,6 +30,26 @@ import yaml
 from sb3_dbc.common.checks import check_choice
 from sb3_dbc.common.stats import mean_and_sem_along
 
+__all__ = [
+    "CURVE_SOURCES",
+    "FINAL_RETURN_COLUMNS",
+    "AggregateCurve",
+    "Curve",
+    "Run",
+    "RunCollection",
+    "SkippedRunWarning",
+    "aggregate_curves",
+    "collect_runs",
+    "default_action_repeat",
+    "env_folder_name",
+    "final_return_rows",
+    "find_runs",
+    "load_curve",
+    "load_eval_curve",
+    "load_train_curve",
+    "read_run_file",
+]
+
 CURVE_SOURCES = ("eval", "train")
 
 

@@ -16,6 +16,18 @@ from torch import nn
 
 from sb3_dbc.common.checks import check_int, check_number
 
+__all__ = [
+    "DBCEncoder",
+    "DBCMlpEncoder",
+    "DBCMultiInputEncoder",
+    "DetachedTrunkExtractor",
+    "LatentHead",
+    "SplitFeaturesExtractor",
+    "check_latent_bounds",
+    "orthogonal_init",
+    "split_dict_keys",
+]
+
 #: Guards the L2 normalisation of ``latent_radius`` against a zero latent.
 NORM_EPS = 1e-8
 

@@ -31,6 +31,20 @@ from torch.nn import functional as F
 
 from sb3_dbc.losses import batch_discount, bisimulation_loss, check_pairs, safe_sqrt
 
+__all__ = [
+    "BISIM_DISTANCES",
+    "NEXT_LATENTS",
+    "BisimDistance",
+    "angular_distance",
+    "cosine_distance",
+    "cosine_similarity",
+    "max_norm_project",
+    "mico_distance",
+    "mico_loss",
+    "prediction_error",
+    "simsr_loss",
+]
+
 #: Guards the cosine against a zero-norm latent (MICo's code uses the same constant).
 COSINE_EPS = 1e-9
 

@@ -14,6 +14,18 @@ from torch.nn import functional as F
 from sb3_dbc.common.checks import check_choice, check_int
 from sb3_dbc.common.torch_layers import orthogonal_init
 
+__all__ = [
+    "TRANSITION_MODELS",
+    "EnsembleTransitionModel",
+    "InverseDynamicsModel",
+    "PairDistanceNetwork",
+    "PixelDecoder",
+    "RewardDecoder",
+    "TransitionModel",
+    "VectorDecoder",
+    "make_transition_model",
+]
+
 #: Accepted values of ``transition_model``.
 TRANSITION_MODELS = ("probabilistic", "deterministic", "ensemble")
 
