@@ -1,0 +1,89 @@
+"""What a cartpole-swingup policy does, from the physics rather than the return: how much of each episode the pole
+is upright, how fast it turns, where the cart is.
+
+A return of about 200-270 on cartpole-swingup can come from a pole swung round and round (dm-control's reward
+multiplies uprightness, centring, small control and small angular velocity), or from a pole balanced part of the
+time. This script runs a saved model of ``benchmarks/planet100k.py`` (its run folder's ``model.zip``) for a few
+deterministic episodes on fresh seeds and prints, per episode: the return, the share of agent steps with the pole
+upright (cos(angle) > 0.9) and below horizontal (cos(angle) < 0), the median angular speed, the median distance of
+the cart from the centre, the net number of full turns, and cos(angle) every 10th agent step.
+
+Run: ``python benchmarks/cartpole_behaviour.py RUN_FOLDER/model.zip [--episodes 2]`` (about 30 s per episode).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+import numpy as np
+import torch as th
+
+from sb3_dbc import make_dmc_env
+from sb3_dbc.objective_sac.saving import SAVED_CLASS_KEY, read_saved_data
+
+#: The PlaNet benchmark's cartpole-swingup env (benchmarks/planet100k.py).
+ENV_KWARGS = {"image_size": 84, "action_repeat": 8, "frame_stack": 3}
+
+
+def load_model(path: str):
+    """The model of a zip saved by any sb3-dbc method (the class it names as its saver)."""
+    data, _ = read_saved_data(path)
+    module, _, name = str(data.get(SAVED_CLASS_KEY, "")).rpartition(".")
+    if not module:
+        raise SystemExit(f"{path}: not a model zip saved by an sb3-dbc method")
+    return getattr(importlib.import_module(module), name).load(path, buffer_size=1, device="cpu")
+
+
+def episode_behaviour(model, seed: int, env_kwargs: dict | None = None) -> dict[str, float | list[float]]:
+    """One deterministic episode of ``model`` on cartpole-swingup (``env_kwargs``: the benchmark's by default)."""
+    env_kwargs = ENV_KWARGS if env_kwargs is None else env_kwargs
+    env = make_dmc_env("cartpole", "swingup", seed=seed, **env_kwargs)
+    observation, _ = env.reset(seed=seed)
+    physics = env.unwrapped.physics
+    cosines, velocities, carts, rewards, done = [], [], [], [], False
+    while not done:
+        action, _ = model.predict(observation, deterministic=True)
+        observation, reward, terminated, truncated, _ = env.step(action)
+        done = terminated or truncated
+        cosines.append(float(np.ravel(physics.pole_angle_cosine())[0]))
+        velocities.append(float(np.ravel(physics.angular_vel())[0]))
+        carts.append(float(np.ravel(physics.cart_position())[0]))
+        rewards.append(float(reward))
+    cos, vel = np.array(cosines), np.array(velocities)
+    seconds_per_agent_step = env_kwargs["action_repeat"] * physics.timestep()
+    return {
+        "return": sum(rewards),
+        "agent_steps": len(cos),
+        "upright": float(np.mean(cos > 0.9)),
+        "below_horizontal": float(np.mean(cos < 0)),
+        "angular_speed": float(np.median(np.abs(vel))),
+        "cart_distance": float(np.median(np.abs(carts))),
+        # The angle the velocities integrate to over the episode (the last velocity of each agent step, so rough).
+        "net_turns": float(abs(np.sum(vel)) * seconds_per_agent_step / (2 * np.pi)),
+        "cosines": cosines[::10],
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("model", help="a run's model.zip")
+    parser.add_argument("--episodes", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=5000, help="the first episode's seed (fresh: not a training one)")
+    args = parser.parse_args()
+    th.set_num_threads(1)
+    model = load_model(args.model)
+    print(f"{args.model}: {type(model).__name__}, {model.num_timesteps} agent steps")
+    for seed in range(args.seed, args.seed + args.episodes):
+        b = episode_behaviour(model, seed)
+        print(
+            f"seed {seed}: return {b['return']:.1f} over {b['agent_steps']} agent steps; pole upright (cos > 0.9) "
+            f"{b['upright']:.0%} of them, below horizontal {b['below_horizontal']:.0%}; median angular speed "
+            f"{b['angular_speed']:.1f} rad/s; median cart distance from the centre {b['cart_distance']:.2f}; "
+            f"about {b['net_turns']:.1f} net turns"
+        )
+        print("  cos(angle) every 10th agent step: " + " ".join(f"{c:+.2f}" for c in b["cosines"]))
+
+
+if __name__ == "__main__":
+    main()
