@@ -76,7 +76,7 @@ def test_reconstruction_loss_hand_value_and_gradients():
     assert objective.decoder.deconvs[-1].bias.grad.abs().sum() > 0
 
 
-def test_reconstruction_keeps_the_models_float_type_and_takes_bfloat16_in_float32():
+def test_reconstruction_loss_is_in_the_decoders_float_type():
     objective = ReconstructionObjective(2, ACTIONS, spaces.Box(-1, 1, (3,), np.float32), latent_l2_coef=0.0).double()
     z = th.ones(2, 2, dtype=th.float64, requires_grad=True)
     out = objective(latent_batch(2, 2, z=z, observations=th.ones(2, 3, dtype=th.float64) / 3))
@@ -84,8 +84,8 @@ def test_reconstruction_keeps_the_models_float_type_and_takes_bfloat16_in_float3
     out["loss"].backward()
     assert z.grad.dtype == th.float64
     single = ReconstructionObjective(2, ACTIONS, spaces.Box(-1, 1, (3,), np.float32), latent_l2_coef=0.0)
-    bf16_states = (th.ones(2, 3) / 3).to(th.bfloat16)
-    assert single(latent_batch(2, 2, observations=bf16_states))["loss"].dtype == th.float32
+    for states in ((th.ones(2, 3) / 3).to(th.bfloat16), th.ones(2, 3, dtype=th.float64)):  # bf16 autocast, dm-control
+        assert single(latent_batch(2, 2, observations=states))["loss"].dtype == th.float32
 
 
 def test_reconstruction_of_state_vectors_and_centering_only_for_images():

@@ -78,7 +78,8 @@ def test_drq_method_has_the_values_of_zoo_configs_drq_yml():
     entry = yaml.safe_load((CONFIGS / "drq.yml").read_text())["sb3_dbc/cartpole-swingup-v0"]
     _, _, kwargs = sweep.METHODS["drq"]
     merged = merge_kwargs(planet.PLANET_MODEL_KWARGS, kwargs)
-    for key in ("augmentation", "augmentation_kwargs", "encoder_tau", "ent_coef_lr", "batch_size", "learning_starts"):
+    keys = ("augmentation", "augmentation_kwargs", "encoder_tau", "ent_coef_lr", "batch_size", "learning_starts")
+    for key in (*keys, "update_order"):
         assert merged[key] == entry[key], key
     assert list(merged["ent_coef_betas"]) == entry["ent_coef_betas"]
     assert merged["policy_kwargs"] == {

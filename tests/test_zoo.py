@@ -350,6 +350,7 @@ def test_drq_config_has_drqs_settings_and_the_planet_budget():
         "buffer_size": 100_000,
         "augmentation": "shift",
         "augmentation_kwargs": {"pad": 4, "target_copies": 2, "q_copies": 2},
+        "update_order": "sequential",  # DrQ's: the actor reads the observations encoded after the critic step
     }
     assert {key: entry[key] for key in expected} == expected
     assert "use_tanh=True" in entry["policy_kwargs"] and "net_arch=[1024, 1024]" in entry["policy_kwargs"]

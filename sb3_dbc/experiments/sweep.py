@@ -47,6 +47,9 @@ DRQ_KWARGS: dict[str, Any] = {
     "ent_coef_lr": 1e-3,
     "ent_coef_betas": (0.9, 0.999),
     "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}},
+    # DrQ's order: the actor reads the observations encoded after the critic step (the fused order's one conv pass
+    # gives it the features from before the step).
+    "update_order": "sequential",
 }
 
 #: Each method: (class name in :mod:`sb3_dbc`, label, constructor arguments beyond the class's defaults). The

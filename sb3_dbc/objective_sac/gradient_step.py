@@ -128,7 +128,8 @@ class GradientStep:
 
     def _sequential_step(self, data: ReplayBufferSamples) -> dict[str, th.Tensor]:
         """The DBC authors' order: each loss at the parameters their code evaluates it at (three conv passes over the
-        observations and three over the next observations)."""
+        observations and three over the next observations; two of each with an objective that trains nothing). With
+        no objective this is DrQ's order too: the actor reads the observations encoded after the critic step."""
         step, encoder, ent_coef = self._n_updates, self.policy.encoder, self._ent_coef()
         batch = self._augmented_batch(data)
         obs, next_obs = batch.first(batch.observations), batch.first(batch.next_observations)
@@ -145,13 +146,17 @@ class GradientStep:
         self._step(critic_loss, [self.critic.optimizer])
 
         # Objective: the observations encoded again after the critic step (with gradient), the next observations as
-        # the transition target; the encoder and the objective's optimizers step.
-        h = self._trunk(encoder, obs)
-        with th.no_grad():
-            next_z = encoder.head(self._trunk(encoder, next_obs))
-        latents = self._latent_batch(data, obs, encoder.head(h), next_z, batch.first(all_target_next_z), batch.discounts)
-        aux = self._objective_step(latents)
-        self._step(aux["loss"], [self.policy.encoder_optimizer, self.policy.aux_optimizer])
+        # the transition target; the encoder and the objective's optimizers step. An objective that trains nothing
+        # (EncoderSAC's, DrQ's) has nothing to read: its two conv passes are skipped.
+        if self.policy.aux_objective.trains_encoder:
+            h = self._trunk(encoder, obs)
+            with th.no_grad():
+                next_z = encoder.head(self._trunk(encoder, next_obs))
+            latents = self._latent_batch(data, obs, encoder.head(h), next_z, batch.first(all_target_next_z), batch.discounts)
+            aux = self._objective_step(latents)
+            self._step(aux["loss"], [self.policy.encoder_optimizer, self.policy.aux_optimizer])
+        else:
+            aux = {}
         metrics = _step_metrics(aux, critic_loss, ent_coef, batch.first(all_z))
 
         # Actor and entropy coefficient, on the convs after the encoder step.

@@ -82,11 +82,13 @@ class ReconstructionObjective(AuxiliaryObjective):
         if batch.observations is None:
             raise ValueError("ReconstructionObjective needs the observations in the LatentBatch (observations=None)")
         z = batch.z
-        # Under bf16 autocast the images (uint8 / 255, exact in 8 bits) and the decoder's output are bfloat16: the
-        # loss takes them in float32. Other types (float32, or float64 in a model converted with .double()) stay.
-        target = _float32_if_bfloat16(batch.observations)
+        # The loss in the decoder's own float type: float32 (or float64 in a model converted with .double()), also
+        # under bf16 autocast, where the images (uint8 / 255, exact in 8 bits) and the decoder's output are bfloat16;
+        # float64 state vectors (dm-control's) meet a float32 model in float32.
+        dtype = next(self.decoder.parameters()).dtype
+        target = batch.observations.to(dtype)
         target = target - self.image_offset if self.is_image else target.reshape(target.shape[0], -1)
-        reconstruction = _float32_if_bfloat16(self.decoder(z))
+        reconstruction = self.decoder(z).to(dtype)
         if reconstruction.shape != target.shape:
             raise ValueError(
                 f"ReconstructionObjective: observations of shape {tuple(target.shape[1:])} do not match the decoder's "
@@ -96,7 +98,3 @@ class ReconstructionObjective(AuxiliaryObjective):
         latent_l2 = 0.5 * z.pow(2).sum(dim=1).mean()
         loss = self.reconstruction_coef * reconstruction_loss + self.latent_l2_coef * latent_l2
         return {"loss": loss, "reconstruction_loss": reconstruction_loss.detach(), "latent_l2": latent_l2.detach()}
-
-
-def _float32_if_bfloat16(x: th.Tensor) -> th.Tensor:
-    return x.float() if x.dtype == th.bfloat16 else x
