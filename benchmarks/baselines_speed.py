@@ -5,7 +5,10 @@ all sample from an SB3 ``ReplayBuffer`` filled directly with random transitions 
 so only the auxiliary objective differs. Rounds interleave the contenders so that
 load changes on a shared machine hit them alike; quote the ratio of medians to DBCSAC.
 
-Run: ``python benchmarks/baselines_speed.py`` (``--quick`` for a smaller smoke run).
+Like ``update_speed.py``, each setting (``--isa``, ``--allocator``) runs in a fresh process and the last table puts
+them side by side.
+
+Run: ``python benchmarks/baselines_speed.py --allocator tuned`` (``--quick`` for a smaller smoke run).
 """
 
 import numpy as np
@@ -13,12 +16,10 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.logger import configure
 
 from sb3_dbc import DBCSAC, CastroBisimSAC, ContrastiveSAC, DeepMDPSAC, EncoderSAC, ReconstructionSAC
-from sb3_dbc.experiments.timing import ShapesOnlyEnv, fill_buffer, parse_timing_arguments, print_timings, time_train_steps
+from sb3_dbc.experiments.timing import ShapesOnlyEnv, fill_buffer, time_train_steps, timing_main
 
 
-def main() -> None:
-    args = parse_timing_arguments(__doc__, steps=3, transitions=400)
-
+def measure(args) -> dict[str, list[float]]:
     env = ShapesOnlyEnv(args.channels, args.image_size, args.action_dim)
     common = dict(
         buffer_size=args.transitions,
@@ -43,8 +44,11 @@ def main() -> None:
         model.set_logger(configure(folder=None, format_strings=[]))
         model.train(gradient_steps=2, batch_size=args.batch_size)  # warm-up: allocator, oneDNN primitives
 
-    per_step = time_train_steps(contenders, args)
-    print_timings(per_step, "DBCSAC", args, f"hidden {args.hidden}")
+    return time_train_steps(contenders, args)
+
+
+def main() -> None:
+    timing_main(measure, "DBCSAC", lambda args: f"hidden {args.hidden}", __file__, __doc__, steps=3, transitions=400)
 
 
 if __name__ == "__main__":
