@@ -263,6 +263,7 @@ if __name__ == "__main__":
 """
 
 
+@pytest.mark.skipif(not Path("/proc/self").exists(), reason="watches the worker through /proc (Linux)")
 def test_the_workers_of_a_killed_sweep_stop_instead_of_training_on(tmp_path):
     import signal
     import subprocess
