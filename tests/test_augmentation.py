@@ -143,11 +143,17 @@ def test_a_step_encodes_m_and_k_copies_and_the_objective_reads_the_first(method,
     model._gradient_step(data)
     hook.remove()
     # The online trunk: next observations (3 copies, no gradient), then the observations (2 copies, with gradient);
-    # the sequential order re-encodes the first copy of each after the critic step.
+    # the sequential order re-encodes the first copy of each after the critic step for an objective that trains the
+    # encoder (DBCSAC's), and skips both passes and the objective for one that trains nothing (EncoderSAC's), whose
+    # only further pass is the actor's (every actor_update_freq updates).
     assert batch_sizes[:2] == [24, 16]
-    if update_order == "sequential":
+    trains = model.policy.aux_objective.trains_encoder
+    if update_order == "sequential" and trains:
         assert batch_sizes[2:4] == [8, 8]
-    assert len(objective_batches) == 1 and len(objective_batches[0].z) == 8
+    if update_order == "sequential" and not trains:
+        assert batch_sizes[2:] in ([], [8]) and objective_batches == []
+    else:
+        assert len(objective_batches) == 1 and len(objective_batches[0].z) == 8
 
 
 def test_identical_copies_average_to_one_copy():
