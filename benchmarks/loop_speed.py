@@ -28,10 +28,9 @@ import torch as th
 from stable_baselines3 import SAC
 
 from sb3_dbc import DBCSAC, EncoderSAC, make_dmc_env
-from sb3_dbc.common.allocator import tune_cpu_allocator
 from sb3_dbc.common.precision import bf16_supported
 from sb3_dbc.experiments.sweep import DRQ_KWARGS, LoopProfile, describe_machine, merge_kwargs
-from sb3_dbc.experiments.timing import ALLOCATORS
+from sb3_dbc.experiments.timing import add_allocator_argument, use_allocator
 
 ACTION_REPEAT = 8
 #: The benchmark's scale (benchmarks/planet100k.py's PLANET_MODEL_KWARGS, with a replay buffer sized to this run).
@@ -100,15 +99,9 @@ def main() -> None:
     parser.add_argument("--eval-episodes", type=int, default=10, help="episodes of the timed evaluation")
     parser.add_argument("--float32", action="store_true", help="also time our methods in float32")
     parser.add_argument("--quick", action="store_true", help="smoke run: 48 px, tiny warm-up, one round")
-    parser.add_argument(
-        "--allocator",
-        choices=ALLOCATORS,
-        default="tuned",
-        help="glibc's malloc as the sb3-dbc command line and sweeps run it (tuned, sb3_dbc.common.allocator) or its defaults",
-    )
+    add_allocator_argument(parser)
     args = parser.parse_args()
-    if args.allocator == "tuned":
-        tune_cpu_allocator()
+    use_allocator(args.allocator)
     if args.quick:
         args.image_size, args.warmup, args.learning_starts, args.steps, args.rounds = 48, 40, 30, 3, 1
         args.env_steps, args.eval_episodes = 5, 1

@@ -36,10 +36,9 @@ from stable_baselines3.common.logger import configure
 from torch.profiler import ProfilerActivity, profile, record_function
 
 from sb3_dbc import DBCSAC
-from sb3_dbc.common.allocator import tune_cpu_allocator
 from sb3_dbc.common.precision import autocast, bf16_supported
 from sb3_dbc.experiments.sweep import describe_machine
-from sb3_dbc.experiments.timing import ALLOCATORS, ShapesOnlyEnv, fill_buffer, run_child
+from sb3_dbc.experiments.timing import ShapesOnlyEnv, add_allocator_argument, fill_buffer, run_child, use_allocator
 
 KINDS = ("convolutions forward", "convolutions backward", "matrix products", "optimizers", "casts and copies", "gather")
 PHASES = ("critic forward and target", "objective forward", "backward and steps", "actor and temperature", "targets")
@@ -158,19 +157,13 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--steps", type=int, default=4)
     parser.add_argument("--isa", default=None, help="also profile under ONEDNN_MAX_CPU_ISA=ISA (a fresh process)")
-    parser.add_argument(
-        "--allocator",
-        choices=ALLOCATORS,
-        default="tuned",
-        help="glibc's malloc as the sb3-dbc command line runs it (tuned, sb3_dbc.common.allocator) or its defaults",
-    )
+    add_allocator_argument(parser)
     parser.add_argument("--json", action="store_true", help=argparse.SUPPRESS)  # the child's output
     parser.add_argument("--quick", action="store_true", help="smoke run: 48 px, batch 16, hidden 64, one step")
     args = parser.parse_args()
     if args.quick:
         args.image_size, args.batch_size, args.hidden, args.transitions, args.warmup, args.steps = 48, 16, 64, 40, 1, 1
-    if args.allocator == "tuned":
-        tune_cpu_allocator()
+    use_allocator(args.allocator)
     if args.json:
         print(json.dumps(run(args)))
         return

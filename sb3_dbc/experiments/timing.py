@@ -44,6 +44,24 @@ __all__ = [
 ALLOCATORS = ("tuned", "default")
 
 
+def add_allocator_argument(parser: argparse.ArgumentParser) -> None:
+    """``--allocator {tuned,default}`` (default tuned) for a script that runs one allocator setting."""
+    parser.add_argument(
+        "--allocator",
+        choices=ALLOCATORS,
+        default="tuned",
+        help="glibc's malloc as the sb3-dbc command line and sweeps run it (tuned, sb3_dbc.common.allocator) or its defaults",
+    )
+
+
+def use_allocator(allocator: str) -> None:
+    """Apply an ``--allocator`` choice to this process (``"default"`` leaves glibc's malloc as it is)."""
+    if allocator == "tuned":
+        from sb3_dbc.common.allocator import tune_cpu_allocator
+
+        tune_cpu_allocator()
+
+
 class ShapesOnlyEnv(gym.Env):
     """Declares the spaces; never stepped (the replay buffer is filled directly)."""
 
@@ -201,10 +219,7 @@ def timing_main(
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parse_timing_arguments(description, steps, transitions, extra, argv)
     if args.child_json:
-        if args.allocator == "tuned":
-            from sb3_dbc.common.allocator import tune_cpu_allocator
-
-            tune_cpu_allocator()
+        use_allocator(args.allocator)
         per_step = measure(args)
         print(json.dumps(per_step))
         return {args.allocator: per_step}
