@@ -56,6 +56,8 @@ DRQ_KWARGS: dict[str, Any] = {
 #: ``dbcsac_*`` variants beyond the robust guards and bf16 are the ablations of ``benchmarks/invariance_study.py``.
 METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "dbcsac": ("DBCSAC", "DBCSAC", {}),
+    # The DBC authors' evaluation order: every loss at the parameters their code uses (three conv passes per batch).
+    "dbcsac_sequential": ("DBCSAC", "DBCSAC, authors' update order", {"update_order": "sequential"}),
     "sac": ("EncoderSAC", "SAC (same encoder)", {}),
     "reconstruction": ("ReconstructionSAC", "reconstruction", {}),
     # The values of zoo_configs/dbcsac_robust.yml.
