@@ -108,6 +108,11 @@ def test_unknown_policy_alias():
         ({"policy_kwargs": {"optimizer_kwargs": {"betas": (0.9, 0.9)}}}, "Set Adam betas per network"),
         ({"policy_kwargs": {"features_extractor_class": NatureCNN}}, "needs a features extractor split into a shared trunk"),
         ({"policy_kwargs": {"log_std_bounds": (2.0, -10.0)}}, r"log_std_bounds must be \(low, high\) with low < high"),
+        ({"policy_kwargs": {"conv_init": "xavier"}}, "Unknown conv_init 'xavier'; accepted: delta_orthogonal, orthogonal"),
+        (
+            {"policy_kwargs": {"ortho_init": False, "conv_init": "orthogonal"}},
+            "conv_init='orthogonal' chooses the kernels of ortho_init=True, but ortho_init is False",
+        ),
     ],
 )
 def test_bad_arguments(overrides, message):

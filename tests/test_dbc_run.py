@@ -168,6 +168,22 @@ def test_defaults_are_the_authors_run_script_values():
     assert model.actor.log_std_bounds == (-10.0, 2.0)
 
 
+def test_drq_conv_init_reaches_the_shared_trunk_and_survives_save_load(tmp_path):
+    # Delta-orthogonal kernels (the default) use only the kernel centre; DrQ's orthogonal ones use every tap.
+    def off_centre_taps(model: DBCSAC) -> int:
+        first_conv = next(m for m in model.policy.encoder.trunk.modules() if isinstance(m, th.nn.Conv2d))
+        return int(th.count_nonzero(first_conv.weight[:, :, 0, 0]))
+
+    assert off_centre_taps(DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs())) == 0
+    policy_kwargs = {"net_arch": [32, 32], "features_extractor_kwargs": {"features_dim": 8}, "conv_init": "orthogonal"}
+    model = DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(policy_kwargs=policy_kwargs))
+    assert off_centre_taps(model) > 0
+    assert model.actor.features_extractor.trunk is model.policy.encoder.trunk
+    model.save(tmp_path / "model.zip")
+    loaded = DBCSAC.load(tmp_path / "model.zip")
+    assert loaded.policy.conv_init == "orthogonal"
+
+
 def test_frame_stacked_envs_get_the_frame_stack_buffer():
     pytest.importorskip("sb3_dbc.buffers", reason="sb3_dbc.buffers (FrameStackReplayBuffer) is not there yet")
     from sb3_dbc import FrameStackReplayBuffer

@@ -82,10 +82,13 @@ def test_drq_method_has_the_values_of_zoo_configs_drq_yml():
     for key in (*keys, "update_order"):
         assert merged[key] == entry[key], key
     assert list(merged["ent_coef_betas"]) == entry["ent_coef_betas"]
-    assert merged["policy_kwargs"] == {
+    expected_policy_kwargs = {
         "net_arch": [1024, 1024],
         "features_extractor_kwargs": {"features_dim": 50, "use_tanh": True},
+        "conv_init": "orthogonal",
     }
+    assert merged["policy_kwargs"] == expected_policy_kwargs
+    assert eval(entry["policy_kwargs"]) == expected_policy_kwargs  # noqa: S307 (the zoo's own format)
     assert entry["buffer_size"] == merged["buffer_size"] == 100_000
 
 

@@ -95,6 +95,21 @@ def test_orthogonal_init_is_delta_orthogonal_for_convs():
     assert th.allclose(centre.T @ centre, gain**2 * th.eye(8), atol=1e-4) and th.equal(deconv.bias, th.zeros(8))
 
 
+def test_orthogonal_init_with_drq_conv_kernels():
+    # DrQ's kernels: the (out, in * k * k) matrix has orthonormal rows times the ReLU gain, every tap in use.
+    conv = nn.Conv2d(9, 32, 3, stride=2)
+    orthogonal_init(conv, conv_init="orthogonal")
+    matrix = conv.weight.detach().reshape(32, -1)
+    gain = nn.init.calculate_gain("relu")
+    assert th.allclose(matrix @ matrix.T, gain**2 * th.eye(32), atol=1e-4)
+    assert th.count_nonzero(conv.weight[:, :, 0, 0]) > 0 and th.equal(conv.bias, th.zeros(32))
+    linear = nn.Linear(20, 10)
+    orthogonal_init(linear, conv_init="orthogonal")  # Linear layers as with delta-orthogonal kernels
+    assert th.allclose(linear.weight @ linear.weight.T, th.eye(10), atol=1e-5)
+    with pytest.raises(ValueError, match="Unknown conv_init 'xavier'; accepted: delta_orthogonal, orthogonal"):
+        orthogonal_init(conv, conv_init="xavier")
+
+
 @pytest.mark.parametrize("algo", [PPO, A2C, TD3, SAC])
 @pytest.mark.parametrize("channels_last", [True, False])
 def test_every_sb3_algorithm_can_use_the_dbc_encoder(algo, channels_last):

@@ -9,8 +9,9 @@
 # paper's runs: -params batch_size:512); Adam lr 1e-3 for actor, critic (with the encoder) and temperature, default
 # betas; initial temperature 0.1; critic soft update 0.01 with the encoder included (encoder_tau = tau); actor and
 # targets every 2nd step; hidden 1024 x 2; latent 50 (Linear, LayerNorm, tanh: use_tanh); 1000 seed steps; replay
-# 100k; discount 0.99; actor log-std in [-10, 2] (the scaffold's default); DrQ's update order (critic step, then
-# the actor on the observations encoded again: update_order sequential).
+# 100k; discount 0.99; actor log-std in [-10, 2] (the scaffold's default); orthogonal conv kernels with ReLU gain
+# (conv_init 'orthogonal'; SAC-AE's and DBC's are delta-orthogonal); DrQ's update order (critic step, then the actor
+# on the observations encoded again: update_order sequential).
 # Differences that remain (constant factors Adam removes, or SB3's conventions): the critic loss carries SB3's 0.5;
 # the temperature loss is on log(alpha) (SB3) where DrQ's is on alpha.
 #
@@ -40,7 +41,7 @@ sb3_dbc/cartpole-swingup-v0: &drq_ar8
   augmentation: shift
   augmentation_kwargs: {pad: 4, target_copies: 2, q_copies: 2}
   update_order: sequential
-  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50, use_tanh=True))"
+  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50, use_tanh=True), conv_init='orthogonal')"
   env_kwargs:
     image_size: 84
     frame_stack: 3
@@ -69,7 +70,7 @@ sb3_dbc/ball_in_cup-catch-v0: &drq_ar4
   augmentation: shift
   augmentation_kwargs: {pad: 4, target_copies: 2, q_copies: 2}
   update_order: sequential
-  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50, use_tanh=True))"
+  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50, use_tanh=True), conv_init='orthogonal')"
   env_kwargs:
     image_size: 84
     frame_stack: 3
@@ -108,7 +109,7 @@ sb3_dbc/walker-walk-v0: &drq_ar2
   augmentation: shift
   augmentation_kwargs: {pad: 4, target_copies: 2, q_copies: 2}
   update_order: sequential
-  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50, use_tanh=True))"
+  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50, use_tanh=True), conv_init='orthogonal')"
   env_kwargs:
     image_size: 84
     frame_stack: 3

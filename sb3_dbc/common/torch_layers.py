@@ -14,9 +14,10 @@ from stable_baselines3.common.preprocessing import get_flattened_obs_dim, is_ima
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from sb3_dbc.common.checks import check_int, check_number
+from sb3_dbc.common.checks import check_choice, check_int, check_number
 
 __all__ = [
+    "CONV_INITS",
     "DBCEncoder",
     "DBCMlpEncoder",
     "DBCMultiInputEncoder",
@@ -447,20 +448,32 @@ class DetachedTrunkExtractor(BaseFeaturesExtractor):
         return self.head(self.trunk(observations).detach())
 
 
-def orthogonal_init(module: nn.Module) -> None:
-    """The SAC-AE / DBC initialisation (apply with ``net.apply``): orthogonal Linear weights, delta-orthogonal
-    kernels for square convolutions and transposed convolutions (an orthogonal matrix with ReLU gain at the kernel
-    centre, zeros elsewhere), zero biases."""
+#: Accepted ``conv_init`` values of :func:`orthogonal_init`: the SAC-AE / DBC authors' delta-orthogonal kernels, or
+#: DrQ's orthogonal kernels (the whole ``(out, in * k * k)`` weight matrix orthogonal).
+CONV_INITS = ("delta_orthogonal", "orthogonal")
+
+
+def orthogonal_init(module: nn.Module, conv_init: str = "delta_orthogonal") -> None:
+    """The SAC-AE / DBC initialisation (apply with ``net.apply``): orthogonal Linear weights, zero biases, and for
+    square convolutions and transposed convolutions, with ReLU gain, either delta-orthogonal kernels
+    (``conv_init="delta_orthogonal"``, the SAC-AE / DBC authors': an orthogonal matrix at the kernel centre, zeros
+    elsewhere) or orthogonal kernels (``"orthogonal"``, DrQ's: the kernel viewed as an ``(out, in * k * k)`` matrix).
+    Apply ``functools.partial(orthogonal_init, conv_init="orthogonal")`` for the latter."""
+    check_choice("conv_init", conv_init, CONV_INITS)
     if isinstance(module, nn.Linear):
         nn.init.orthogonal_(module.weight)
         if module.bias is not None:
             nn.init.zeros_(module.bias)
     elif isinstance(module, (nn.Conv2d, nn.ConvTranspose2d)) and module.kernel_size[0] == module.kernel_size[1]:
+        gain = nn.init.calculate_gain("relu")
         with th.no_grad():
-            module.weight.zero_()
-            mid = module.kernel_size[0] // 2
-            centre = th.empty(module.weight.shape[:2])
-            nn.init.orthogonal_(centre, gain=nn.init.calculate_gain("relu"))
-            module.weight[:, :, mid, mid] = centre
+            if conv_init == "orthogonal":
+                nn.init.orthogonal_(module.weight, gain=gain)
+            else:
+                module.weight.zero_()
+                mid = module.kernel_size[0] // 2
+                centre = th.empty(module.weight.shape[:2])
+                nn.init.orthogonal_(centre, gain=gain)
+                module.weight[:, :, mid, mid] = centre
             if module.bias is not None:
                 module.bias.zero_()

@@ -46,7 +46,8 @@ DRQ_KWARGS: dict[str, Any] = {
     "encoder_tau": 0.01,
     "ent_coef_lr": 1e-3,
     "ent_coef_betas": (0.9, 0.999),
-    "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}},
+    # DrQ's conv kernels are orthogonal as whole (out, in * 9) matrices, not SAC-AE's delta-orthogonal ones.
+    "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}, "conv_init": "orthogonal"},
     # DrQ's order: the actor reads the observations encoded after the critic step (the fused order's one conv pass
     # gives it the features from before the step).
     "update_order": "sequential",
@@ -81,6 +82,12 @@ METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
     # DrQ as published (zoo_configs/drq.yml): K = M = 2 augmented copies, the encoder in the critic's soft update,
     # a tanh latent, temperature lr 1e-3 with Adam's default betas.
     "drq": ("EncoderSAC", "DrQ (K = M = 2)", DRQ_KWARGS),
+    # The same with the SAC-AE / DBC authors' delta-orthogonal conv kernels (how DrQ ran here before its own).
+    "drq_delta_init": (
+        "EncoderSAC",
+        "DrQ (K = M = 2), delta-orthogonal convs",
+        {**DRQ_KWARGS, "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}}},
+    ),
     # Robust DBC as published (zoo_configs/dbcsac_robust_published.yml), its method-defining settings only: the
     # scaffold's batch, widths and rates stay those of every other method.
     "dbcsac_robust_published": (

@@ -1,6 +1,7 @@
 """The policy of ObjectiveSAC (and so of every method here): SAC's actor and critics around one shared encoder trunk,
 routed as in DBC, and the auxiliary objective."""
 
+from functools import partial
 from typing import Any, ClassVar
 
 import numpy as np
@@ -12,8 +13,9 @@ from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 
-from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_keys
+from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_choice, check_keys
 from sb3_dbc.common.torch_layers import (
+    CONV_INITS,
     DBCEncoder,
     DBCMlpEncoder,
     DBCMultiInputEncoder,
@@ -171,6 +173,8 @@ class DBCPolicy(SACPolicy):
         authors' code, ``(-5, 2)`` in the paper's table
     :param ortho_init: initialise actor and critics as the authors do (orthogonal Linear weights, delta-orthogonal
         convs, zero biases) instead of PyTorch's defaults
+    :param conv_init: the conv kernels' initialisation with ``ortho_init``: ``"delta_orthogonal"`` (the SAC-AE / DBC
+        authors') or ``"orthogonal"`` (DrQ's: :func:`~sb3_dbc.common.torch_layers.orthogonal_init`)
     :param aux_objective_class: the auxiliary objective (set by ObjectiveSAC from its objective arguments)
     :param aux_objective_kwargs: its keyword arguments (set by ObjectiveSAC)
     """
@@ -201,6 +205,7 @@ class DBCPolicy(SACPolicy):
         share_features_extractor: bool = False,
         log_std_bounds: tuple[float, float] = (-10.0, 2.0),
         ortho_init: bool = True,
+        conv_init: str = "delta_orthogonal",
         aux_objective_class: type[AuxiliaryObjective] = NoAuxiliaryObjective,
         aux_objective_kwargs: dict[str, Any] | None = None,
     ):
@@ -225,7 +230,13 @@ class DBCPolicy(SACPolicy):
             features_extractor_kwargs.setdefault("normalized_image", True)
         # Read by _build(), which SACPolicy.__init__ calls (plain attributes may precede nn.Module.__init__).
         self.log_std_bounds = (float(log_std_bounds[0]), float(log_std_bounds[1]))
-        self.ortho_init = ortho_init
+        self.ortho_init = check_bool("ortho_init", ortho_init)
+        self.conv_init = check_choice("conv_init", conv_init, CONV_INITS)
+        if not self.ortho_init and conv_init != "delta_orthogonal":
+            raise ValueError(
+                f"conv_init={conv_init!r} chooses the kernels of ortho_init=True, but ortho_init is False (PyTorch's "
+                "default initialisation): set ortho_init=True or leave conv_init out"
+            )
         self.aux_objective_class = aux_objective_class
         self.aux_objective_kwargs = dict(aux_objective_kwargs or {})
         super().__init__(
@@ -256,8 +267,9 @@ class DBCPolicy(SACPolicy):
         )
         self.actor = self.make_actor(features_extractor=actor_features)
         if self.ortho_init:
-            self.actor.apply(orthogonal_init)
-            self.critic.apply(orthogonal_init)
+            initialise = partial(orthogonal_init, conv_init=self.conv_init)
+            self.actor.apply(initialise)
+            self.critic.apply(initialise)
         # The target critic (Q heads and target encoder) starts as an exact copy and is only Polyak-averaged.
         self.critic_target = self.make_critic(features_extractor=None)
         self.critic_target.load_state_dict(self.critic.state_dict())
@@ -295,6 +307,7 @@ class DBCPolicy(SACPolicy):
         data.update(
             log_std_bounds=self.log_std_bounds,
             ortho_init=self.ortho_init,
+            conv_init=self.conv_init,
             aux_objective_class=self.aux_objective_class,
             aux_objective_kwargs=self.aux_objective_kwargs,
         )
