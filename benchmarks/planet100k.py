@@ -7,12 +7,14 @@ at full scale (batch 128, hidden 1024 x 2, latent 50, 1000 seed steps, replay 10
 parity with float32 ``docs/precision.md`` shows):
 
 - ``drq``: DrQ as published (``zoo_configs/drq.yml``: random shift, K = M = 2 augmented copies, tanh latent, the
-  encoder in the critic's soft update 0.01, temperature lr 1e-3, orthogonal conv kernels, DrQ's update order);
-- ``drq_delta_init``: the same with the SAC-AE / DBC authors' delta-orthogonal conv kernels;
+  encoder in the critic's soft update 0.01, temperature lr 1e-3 and DrQ's temperature loss on alpha, orthogonal
+  conv kernels, DrQ's update order);
+- ``drq_delta_init``: the same with the SAC-AE / DBC authors' delta-orthogonal conv kernels and SB3's temperature
+  loss on log(alpha) (how ``drq`` ran here until both were found);
 - ``dbcsac``: DBCSAC as the authors ran it (``zoo_configs/dbcsac.yml``'s values, DBCSAC's defaults);
-- ``dbcsac_sequential``: the same in the authors' update order (``update_order="sequential"``: the actor and the
-  bisimulation loss read the observations encoded again after the critic step; the default fused order reads the
-  one pre-step conv pass);
+- ``dbcsac_authors``: the same on the authors' code path: their update order (``update_order="sequential"``: the
+  actor and the bisimulation loss read the observations encoded again after the critic step; the default fused
+  order reads the one pre-step conv pass) and their temperature loss on alpha (``ent_coef_loss_on="ent_coef"``);
 - ``sac``: EncoderSAC without augmentation (the DBC paper's "SAC");
 - ``dbcsac_c05_shift``: DBCSAC with ``bisim_discount=0.5`` and random shift (the invariance study's best).
 
@@ -109,7 +111,7 @@ ZERO_SHOT = {
     "natural video": {"distractor": "video", "distractor_kwargs": {"photos": HELD_OUT_PHOTOS}},
     "ideal gas": {"distractor": "ideal_gas"},
 }
-METHOD_CHOICES = ("drq", "drq_delta_init", "dbcsac", "dbcsac_sequential", "sac", "dbcsac_c05_shift")
+METHOD_CHOICES = ("drq", "drq_delta_init", "dbcsac", "dbcsac_authors", "sac", "dbcsac_c05_shift")
 #: The scale of the published agents (over the sweep module's CPU-scale defaults).
 PLANET_MODEL_KWARGS: dict[str, Any] = {
     "batch_size": 128,

@@ -97,6 +97,11 @@ def test_unknown_policy_alias():
         ({"ent_coef": "automatic"}, "ent_coef must be a number >= 0"),
         ({"actor_betas": (0.9, 1.5)}, r"actor_betas must be two numbers in \[0, 1\)"),
         ({"ent_coef_betas": (0.5,)}, r"ent_coef_betas must be two numbers in \[0, 1\)"),
+        ({"ent_coef_loss_on": "alpha"}, "Unknown ent_coef_loss_on 'alpha'.*; accepted: log_ent_coef, ent_coef"),
+        (
+            {"ent_coef_loss_on": "ent_coef", "ent_coef": 0.1},
+            "ent_coef_loss_on='ent_coef' is the loss of a learned entropy coefficient, but ent_coef=0.1 is fixed",
+        ),
         (
             {"policy_kwargs": {"aux_objective_kwargs": {}}},
             r"DBCSAC trains BisimulationObjective, .* remove policy_kwargs\['aux_objective_kwargs'\]",

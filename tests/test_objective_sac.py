@@ -260,3 +260,29 @@ def test_the_optimizer_table_builds_saves_and_schedules_every_optimizer():
     # Without a learned entropy coefficient (and for an objective without parameters) a group has no optimizer.
     encoder_sac = EncoderSAC("MlpPolicy", TinyStateEnv(), **tiny(ent_coef=0.1))
     assert list(encoder_sac._optimizers()) == ["actor", "critic", "encoder"]
+
+
+@pytest.mark.parametrize("loss_on", ["log_ent_coef", "ent_coef"])
+def test_the_entropy_coefficient_loss_on_log_alpha_or_on_alpha(loss_on, monkeypatch):
+    # SB3's loss -log(alpha) * (log_prob + target) against the DBC / DrQ authors' alpha * (-log_prob - target), at
+    # alpha = 0.2 and target entropy -1: log-probabilities 0.5 and 1.5 (mean 1.0) leave no gap, 2.0 a gap of 1.
+    model = EncoderSAC(
+        "MlpPolicy", TinyStateEnv(), ent_coef="auto_0.2", target_entropy=-1.0, ent_coef_loss_on=loss_on, **tiny()
+    )
+    log_prob = th.tensor([0.5, 1.5])
+    monkeypatch.setattr(model.actor, "action_log_prob_from_trunk", lambda h: (th.zeros(2, 2, requires_grad=True), log_prob))
+    assert model.target_entropy == -1.0
+    before = float(model.log_ent_coef.detach())
+    trunk_features = th.zeros(2, model.policy.encoder.trunk_dim)
+    metrics = model._update_actor_and_alpha(trunk_features)
+    gap = 1.0 + model.target_entropy  # mean log_prob + target entropy = 0.0
+    expected = -0.2 * gap if loss_on == "ent_coef" else -np.log(0.2) * gap
+    assert float(metrics["ent_coef_loss"]) == pytest.approx(expected, abs=1e-6)
+    # A zero gap: Adam's first step is lr * g / (|g| + eps) with g = 0, so alpha stays; with log_prob 2 it falls.
+    assert float(model.log_ent_coef.detach()) == pytest.approx(before, abs=1e-9)
+    log_prob = th.tensor([2.0, 2.0])
+    monkeypatch.setattr(model.actor, "action_log_prob_from_trunk", lambda h: (th.zeros(2, 2, requires_grad=True), log_prob))
+    metrics = model._update_actor_and_alpha(trunk_features)
+    expected = -0.2 * 1.0 if loss_on == "ent_coef" else -np.log(0.2) * 1.0
+    assert float(metrics["ent_coef_loss"]) == pytest.approx(expected, abs=1e-6)
+    assert float(model.log_ent_coef.detach()) > before  # entropy -2 below the target -1: both forms raise alpha

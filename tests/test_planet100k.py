@@ -79,7 +79,7 @@ def test_drq_method_has_the_values_of_zoo_configs_drq_yml():
     _, _, kwargs = sweep.METHODS["drq"]
     merged = merge_kwargs(planet.PLANET_MODEL_KWARGS, kwargs)
     keys = ("augmentation", "augmentation_kwargs", "encoder_tau", "ent_coef_lr", "batch_size", "learning_starts")
-    for key in (*keys, "update_order"):
+    for key in (*keys, "update_order", "ent_coef_loss_on"):
         assert merged[key] == entry[key], key
     assert list(merged["ent_coef_betas"]) == entry["ent_coef_betas"]
     expected_policy_kwargs = {

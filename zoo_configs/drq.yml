@@ -12,8 +12,9 @@
 # 100k; discount 0.99; actor log-std in [-10, 2] (the scaffold's default); orthogonal conv kernels with ReLU gain
 # (conv_init 'orthogonal'; SAC-AE's and DBC's are delta-orthogonal); DrQ's update order (critic step, then the actor
 # on the observations encoded again: update_order sequential).
-# Differences that remain (constant factors Adam removes, or SB3's conventions): the critic loss carries SB3's 0.5;
-# the temperature loss is on log(alpha) (SB3) where DrQ's is on alpha.
+# DrQ's temperature loss on alpha (ent_coef_loss_on ent_coef; SB3's is on log(alpha)).
+# Differences that remain (a constant factor Adam removes, or SB3's conventions): the critic loss carries SB3's 0.5;
+# the tanh correction of the log-probability has SB3's 1e-6 inside its log.
 #
 # Budget: n_timesteps counts agent steps. The PlaNet benchmark's 100k environment steps are 100000 / action repeat
 # agent steps (cartpole 12500; ball_in_cup, reacher, cheetah 25000; walker, finger 50000): each entry's n_timesteps.
@@ -36,6 +37,7 @@ sb3_dbc/cartpole-swingup-v0: &drq_ar8
   ent_coef: auto_0.1
   ent_coef_lr: 0.001
   ent_coef_betas: [0.9, 0.999]
+  ent_coef_loss_on: ent_coef
   target_update_interval: 2
   actor_update_freq: 2
   augmentation: shift
@@ -65,6 +67,7 @@ sb3_dbc/ball_in_cup-catch-v0: &drq_ar4
   ent_coef: auto_0.1
   ent_coef_lr: 0.001
   ent_coef_betas: [0.9, 0.999]
+  ent_coef_loss_on: ent_coef
   target_update_interval: 2
   actor_update_freq: 2
   augmentation: shift
@@ -104,6 +107,7 @@ sb3_dbc/walker-walk-v0: &drq_ar2
   ent_coef: auto_0.1
   ent_coef_lr: 0.001
   ent_coef_betas: [0.9, 0.999]
+  ent_coef_loss_on: ent_coef
   target_update_interval: 2
   actor_update_freq: 2
   augmentation: shift

@@ -51,14 +51,21 @@ DRQ_KWARGS: dict[str, Any] = {
     # DrQ's order: the actor reads the observations encoded after the critic step (the fused order's one conv pass
     # gives it the features from before the step).
     "update_order": "sequential",
+    # DrQ's temperature loss, alpha * (-log_prob - target entropy), where SB3's multiplies log(alpha).
+    "ent_coef_loss_on": "ent_coef",
 }
 
 #: Each method: (class name in :mod:`sb3_dbc`, label, constructor arguments beyond the class's defaults). The
 #: ``dbcsac_*`` variants beyond the robust guards and bf16 are the ablations of ``benchmarks/invariance_study.py``.
 METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "dbcsac": ("DBCSAC", "DBCSAC", {}),
-    # The DBC authors' evaluation order: every loss at the parameters their code uses (three conv passes per batch).
-    "dbcsac_sequential": ("DBCSAC", "DBCSAC, authors' update order", {"update_order": "sequential"}),
+    # The DBC authors' code path: every loss at the parameters their code uses (three conv passes per batch) and
+    # their temperature loss on alpha.
+    "dbcsac_authors": (
+        "DBCSAC",
+        "DBCSAC, the authors' update order and temperature loss",
+        {"update_order": "sequential", "ent_coef_loss_on": "ent_coef"},
+    ),
     "sac": ("EncoderSAC", "SAC (same encoder)", {}),
     "reconstruction": ("ReconstructionSAC", "reconstruction", {}),
     # The values of zoo_configs/dbcsac_robust.yml.
@@ -82,11 +89,16 @@ METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
     # DrQ as published (zoo_configs/drq.yml): K = M = 2 augmented copies, the encoder in the critic's soft update,
     # a tanh latent, temperature lr 1e-3 with Adam's default betas.
     "drq": ("EncoderSAC", "DrQ (K = M = 2)", DRQ_KWARGS),
-    # The same with the SAC-AE / DBC authors' delta-orthogonal conv kernels (how DrQ ran here before its own).
+    # How DrQ ran here before its own conv kernels and temperature loss: the SAC-AE / DBC authors' delta-orthogonal
+    # kernels and SB3's temperature loss on log(alpha).
     "drq_delta_init": (
         "EncoderSAC",
-        "DrQ (K = M = 2), delta-orthogonal convs",
-        {**DRQ_KWARGS, "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}}},
+        "DrQ (K = M = 2), delta-orthogonal convs, SB3's temperature loss",
+        {
+            **DRQ_KWARGS,
+            "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}},
+            "ent_coef_loss_on": "log_ent_coef",
+        },
     ),
     # Robust DBC as published (zoo_configs/dbcsac_robust_published.yml), its method-defining settings only: the
     # scaffold's batch, widths and rates stay those of every other method.

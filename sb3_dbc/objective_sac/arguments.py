@@ -15,6 +15,8 @@ from sb3_dbc.objectives import OBJECTIVES, AuxiliaryObjective
 
 #: Accepted values of ``update_order``.
 UPDATE_ORDERS = ("fused", "sequential")
+#: Accepted values of ``ent_coef_loss_on``: SB3's loss on log(alpha), or the DBC and DrQ authors' on alpha.
+ENT_COEF_LOSSES = ("log_ent_coef", "ent_coef")
 #: The objective arguments the policy passes itself.
 _POLICY_SUPPLIED = ("self", "latent_dim", "action_space", "observation_space")
 
@@ -191,6 +193,13 @@ def check_arguments(
         check_number(arg, value, 0, 1)
     check_number("dynamics_weight_decay", algo.dynamics_weight_decay, 0)
     _check_ent_coef(ent_coef)
+    check_choice("ent_coef_loss_on", algo.ent_coef_loss_on, ENT_COEF_LOSSES)
+    if algo.ent_coef_loss_on != "log_ent_coef" and not str(ent_coef).startswith("auto"):
+        raise ValueError(
+            f"ent_coef_loss_on={algo.ent_coef_loss_on!r} is the loss of a learned entropy coefficient, but "
+            f"ent_coef={ent_coef!r} is fixed: use ent_coef='auto' (or 'auto_<initial value>') or leave "
+            "ent_coef_loss_on out"
+        )
     check_choice("update_order", algo.update_order, UPDATE_ORDERS)
     lrs = {
         "learning_rate": learning_rate,

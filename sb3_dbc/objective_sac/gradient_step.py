@@ -340,7 +340,11 @@ class GradientStep:
         self._step(actor_loss, [self.actor.optimizer])
         metrics = {"actor_loss": actor_loss.detach()}
         if self.ent_coef_optimizer is not None:
-            ent_coef_loss = -(self.log_ent_coef * (log_prob + self.target_entropy).detach()).mean()  # type: ignore[operator]
+            entropy_gap = (log_prob + self.target_entropy).detach()  # type: ignore[operator]
+            if self.ent_coef_loss_on == "ent_coef":  # the DBC and DrQ authors': alpha * (-log_prob - target)
+                ent_coef_loss = -(th.exp(self.log_ent_coef) * entropy_gap).mean()  # type: ignore[arg-type]
+            else:  # SB3's
+                ent_coef_loss = -(self.log_ent_coef * entropy_gap).mean()
             self._step(ent_coef_loss, [self.ent_coef_optimizer])
             metrics["ent_coef_loss"] = ent_coef_loss.detach()
         return metrics

@@ -152,6 +152,10 @@ class ObjectiveSAC(GradientStep, SAC):
     :param encoder_betas: Adam betas of the encoder optimizer
     :param dynamics_betas: Adam betas of the objective's optimizer
     :param ent_coef_betas: Adam betas of the entropy coefficient optimizer
+    :param ent_coef_loss_on: what the learned entropy coefficient's loss multiplies: ``"log_ent_coef"`` (SB3's,
+        ``-log(alpha) * (log_prob + target_entropy)``) or ``"ent_coef"`` (the DBC and DrQ authors',
+        ``alpha * (-log_prob - target_entropy)``). Both move alpha the same way; their gradients with respect to
+        log(alpha) differ by the factor alpha, which Adam's normalisation absorbs only while alpha changes slowly
     :param dynamics_weight_decay: weight decay of the objective's optimizer (the other optimizers take
         ``weight_decay`` from ``policy_kwargs['optimizer_kwargs']`` if given)
 
@@ -242,6 +246,7 @@ class ObjectiveSAC(GradientStep, SAC):
         encoder_betas: tuple[float, float] = (0.9, 0.999),
         dynamics_betas: tuple[float, float] = (0.9, 0.999),
         ent_coef_betas: tuple[float, float] = (0.5, 0.999),
+        ent_coef_loss_on: str = "log_ent_coef",
         dynamics_weight_decay: float = 1e-7,
         # Compute
         update_order: str = "fused",
@@ -272,6 +277,7 @@ class ObjectiveSAC(GradientStep, SAC):
         self.ent_coef_lr = ent_coef_lr
         self.actor_betas, self.critic_betas, self.encoder_betas = actor_betas, critic_betas, encoder_betas
         self.dynamics_betas, self.ent_coef_betas = dynamics_betas, ent_coef_betas
+        self.ent_coef_loss_on = ent_coef_loss_on
         self.dynamics_weight_decay = dynamics_weight_decay
         self.update_order = update_order
         self.precision = precision
