@@ -96,6 +96,17 @@ PUBLISHED_ROWS: dict[str, dict[str, tuple[float, float]]] = {
 PUBLISHED_SOURCE = "DrQ (arXiv 2004.13649) Table 1, baselines as in CURL (arXiv 2004.04136) Table 1; mean ± std, 10 seeds"
 #: DrQ's cartpole-swingup curve: the mean of the 10 seeds its repository ships (environment steps -> return).
 DRQ_PUBLISHED_CURVE = {"cartpole-swingup": {16_000: 182, 32_000: 274, 48_000: 360, 64_000: 450, 80_000: 661, 96_000: 759}}
+#: The lowest and highest of those 10 seeds at each point.
+DRQ_PUBLISHED_RANGE = {
+    "cartpole-swingup": {
+        16_000: (97, 248),
+        32_000: (240, 319),
+        48_000: (279, 432),
+        64_000: (352, 534),
+        80_000: (421, 840),
+        96_000: (572, 851),
+    }
+}
 #: The aim for our DrQ: the published mean minus one published standard deviation.
 DRQ_AIM = {task: rows["DrQ"][0] - rows["DrQ"][1] for task, rows in PUBLISHED_ROWS.items()}
 
@@ -276,6 +287,8 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace) -> str:
                 "",
                 "```",
                 "published DrQ: " + " ".join(f"{steps // 1000}k:{value}" for steps, value in published_curve.items()),
+                "published DrQ, lowest-highest of its 10 seeds: "
+                + " ".join(f"{steps // 1000}k:{low}-{high}" for steps, (low, high) in DRQ_PUBLISHED_RANGE[task].items()),
                 *[report(result) for result in curves],
                 "```",
                 "",

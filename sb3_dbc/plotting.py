@@ -33,6 +33,14 @@ def _repeat_label(runs_by_algo: dict[str, list[Run]]) -> str:
     return "action repeat " + ", ".join(f"{algo}: {'/'.join(map(str, values))}" for algo, values in repeats.items())
 
 
+def _steps_label(steps: float, _position: Any = None) -> str:
+    """A tick label for a number of steps: ``950``, ``20k``, ``1.5M``."""
+    for scale, suffix in ((1e6, "M"), (1e3, "k")):
+        if abs(steps) >= scale:
+            return f"{steps / scale:g}{suffix}"
+    return f"{steps:g}"
+
+
 def plot_learning_curves(
     curves: dict[str, dict[str, AggregateCurve]],
     runs: dict[str, dict[str, list[Run]]],
@@ -57,6 +65,7 @@ def plot_learning_curves(
     from matplotlib import colormaps
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.ticker import FuncFormatter
 
     if not curves:
         raise ValueError("Nothing to plot: no curve given")
@@ -89,7 +98,8 @@ def plot_learning_curves(
         ax.set_title(f"{env_id}\n{_repeat_label(runs.get(env_id, {}))}", fontsize=10)
         ax.set_xlabel("environment steps (agent steps x action repeat)")
         ax.set_ylabel(y_label)
-        ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
+        # Steps as "20k" / "1.5M" ticks: a scientific offset label would collide with the x label.
+        ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
         ax.grid(alpha=0.3)
         if legend_outside:
             ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))

@@ -161,3 +161,10 @@ def test_summary_puts_ours_next_to_the_published_rows_and_judges_the_drq_aim():
     short = [replace(spec) for spec in specs if spec.method == "drq"]
     text = planet.summarize([_fake_result(spec, 600.0, 0.0) for spec in short], _args())
     assert "which falls short of the aim of 667" in text
+
+
+def test_the_published_seed_range_brackets_the_published_mean_curve():
+    for task, curve in planet.DRQ_PUBLISHED_CURVE.items():
+        ranges = planet.DRQ_PUBLISHED_RANGE[task]
+        assert list(ranges) == list(curve)
+        assert all(ranges[steps][0] <= mean <= ranges[steps][1] for steps, mean in curve.items())

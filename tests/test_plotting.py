@@ -69,3 +69,9 @@ def test_single_run_is_drawn_without_error_band_and_its_sem_written_as_not_avail
         mean_row = next(row for row in csv.DictReader(file) if row["row"] == "mean")
     assert mean_row["sem"] == "n/a" and mean_row["n_runs"] == "1"
     assert math.isnan(rows[-1]["sem"])
+
+
+def test_step_ticks_are_short_labels():
+    from sb3_dbc.plotting import _steps_label
+
+    assert [_steps_label(x) for x in (0, 950, 20_000, 100_000, 1_500_000)] == ["0", "950", "20k", "100k", "1.5M"]
