@@ -14,7 +14,8 @@ parity with float32 ``docs/precision.md`` shows):
 - ``dbcsac``: DBCSAC as the authors ran it (``zoo_configs/dbcsac.yml``'s values, DBCSAC's defaults);
 - ``dbcsac_authors``: the same on the authors' code path: their update order (``update_order="sequential"``: the
   actor and the bisimulation loss read the observations encoded again after the critic step; the default fused
-  order reads the one pre-step conv pass) and their temperature loss on alpha (``ent_coef_loss_on="ent_coef"``);
+  order reads the one pre-step conv pass), their temperature loss on alpha (``ent_coef_loss_on="ent_coef"``) and
+  their 1000 updates at the first learning step (``initial_update_burst=999``);
 - ``sac``: EncoderSAC without augmentation (the DBC paper's "SAC");
 - ``dbcsac_c05_shift``: DBCSAC with ``bisim_discount=0.5`` and random shift (the invariance study's best).
 

@@ -59,12 +59,12 @@ DRQ_KWARGS: dict[str, Any] = {
 #: ``dbcsac_*`` variants beyond the robust guards and bf16 are the ablations of ``benchmarks/invariance_study.py``.
 METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "dbcsac": ("DBCSAC", "DBCSAC", {}),
-    # The DBC authors' code path: every loss at the parameters their code uses (three conv passes per batch) and
-    # their temperature loss on alpha.
+    # The DBC authors' code path: every loss at the parameters their code uses (three conv passes per batch), their
+    # temperature loss on alpha and their burst of updates at the first learning step (with learning_starts 1000).
     "dbcsac_authors": (
         "DBCSAC",
-        "DBCSAC, the authors' update order and temperature loss",
-        {"update_order": "sequential", "ent_coef_loss_on": "ent_coef"},
+        "DBCSAC, the authors' update order, temperature loss and first-step burst",
+        {"update_order": "sequential", "ent_coef_loss_on": "ent_coef", "initial_update_burst": 999},
     ),
     "sac": ("EncoderSAC", "SAC (same encoder)", {}),
     "reconstruction": ("ReconstructionSAC", "reconstruction", {}),
