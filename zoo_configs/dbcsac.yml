@@ -25,6 +25,10 @@
 # 1e6 transitions of replay (FrameStackReplayBuffer, DBCSAC's default for frame-stacked envs, stores one frame per
 # transition: about 21 KB each at 84x84, so 1e6 fit in about 21 GB instead of 127 GB).
 # Env: 84x84 RGB, 3 stacked frames, action repeat 2 for every task (the scripts' default).
+# The authors' code path exactly (each a cost or a convention, not a hyperparameter of the paper): add
+#   -params update_order:"'sequential'" ent_coef_loss_on:"'ent_coef'" initial_update_burst:999
+# (every loss at the parameters their code uses, their temperature loss on alpha, their 1000 updates at the first
+# learning step); benchmarks/planet100k.py runs that as dbcsac_authors.
 #
 # Budget: n_timesteps counts agent steps (SB3 timesteps), not environment steps. With action repeat 2,
 # 500k agent steps = 1M environment steps. The authors' scripts ran num_train_steps 1e6 agent steps
