@@ -11,6 +11,10 @@ parity with float32 ``docs/precision.md`` shows):
   conv kernels, DrQ's update order);
 - ``drq_delta_init``: the same with the SAC-AE / DBC authors' delta-orthogonal conv kernels and SB3's temperature
   loss on log(alpha) (how ``drq`` ran here until both were found);
+- ``drq_paper``: ``drq`` as in DrQ's paper's runs, a GPU cell (four times ``drq``'s conv work per step): batch 512
+  (the setting DrQ's repository names "to reproduce the paper") and DrQ's exact log-determinant of the tanh
+  squashing (``policy_kwargs squash_log_det="exact"``); with ``--precision float32`` also DrQ's precision (a
+  run's folder and label name its precision unless bf16);
 - ``dbcsac``: DBCSAC as the authors ran it (``zoo_configs/dbcsac.yml``'s values, DBCSAC's defaults);
 - ``dbcsac_authors``: the same on the authors' code path: their update order (``update_order="sequential"``: the
   actor and the bisimulation loss read the observations encoded again after the critic step; the default fused
@@ -35,7 +39,9 @@ learning curves.
 Run: ``python benchmarks/planet100k.py`` (cartpole-swingup, no distractor, DrQ and DBCSAC, 3 seeds, 2 runs at a time
 with one torch thread each); ``--settings video --methods drq sac dbcsac dbcsac_c05_shift`` for the natural-video
 step; ``--summary-only`` to rebuild the summary; ``--quick`` for a smoke run (32 px, a few hundred steps); ``--ray [ADDRESS]``
-to run the cells as Ray tasks (a local Ray, or a cluster: ``docs/sweeps.md``).
+to run the cells as Ray tasks (a local Ray, or a cluster: ``docs/sweeps.md``). On a GPU machine (the runs train on
+the GPU, SB3's ``device="auto"``; rendering stays on the CPU): ``--methods drq_paper --precision float32 --workers 3
+--threads 4``.
 """
 
 from __future__ import annotations
@@ -51,7 +57,14 @@ from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_alo
 from sb3_dbc.envs import distractors
 from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
 from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
-from sb3_dbc.experiments.sweep import METHOD_LABELS, RunSpec, describe_machine, prepare_run_process, sweep_header
+from sb3_dbc.experiments.sweep import (
+    METHOD_KWARGS,
+    METHOD_LABELS,
+    RunSpec,
+    describe_machine,
+    prepare_run_process,
+    sweep_header,
+)
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "planet100k"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "planet100k"
@@ -110,6 +123,8 @@ DRQ_PUBLISHED_RANGE = {
 }
 #: The aim for our DrQ: the published mean minus one published standard deviation.
 DRQ_AIM = {task: rows["DrQ"][0] - rows["DrQ"][1] for task, rows in PUBLISHED_ROWS.items()}
+#: Our methods that are DrQ as published (judged against the aim).
+DRQ_METHODS = ("drq", "drq_delta_init", "drq_paper")
 
 # The package's split of the default photographs, as lists (the run specs store them as JSON lists).
 TRAIN_PHOTOS, HELD_OUT_PHOTOS = list(distractors.TRAIN_PHOTOS), list(distractors.HELD_OUT_PHOTOS)
@@ -123,7 +138,7 @@ ZERO_SHOT = {
     "natural video": {"distractor": "video", "distractor_kwargs": {"photos": HELD_OUT_PHOTOS}},
     "ideal gas": {"distractor": "ideal_gas"},
 }
-METHOD_CHOICES = ("drq", "drq_delta_init", "dbcsac", "dbcsac_authors", "sac", "dbcsac_c05_shift")
+METHOD_CHOICES = ("drq", "drq_delta_init", "drq_paper", "dbcsac", "dbcsac_authors", "sac", "dbcsac_c05_shift")
 #: The scale of the published agents (over the sweep module's CPU-scale defaults).
 PLANET_MODEL_KWARGS: dict[str, Any] = {
     "batch_size": 128,
@@ -133,11 +148,24 @@ PLANET_MODEL_KWARGS: dict[str, Any] = {
 }
 
 
+def precision_of(spec: dict[str, Any]) -> str:
+    return spec["model_kwargs"].get("precision", "bf16")
+
+
 def run_name(spec: dict[str, Any]) -> str:
+    """``<task>_<setting>_<method>_s<seed>_<px>px_<env steps>``, then ``_<precision>`` unless bf16 (the default), so
+    that a float32 run never continues a bf16 run's checkpoints."""
     task = f"{spec['domain']}-{spec['task']}"
     setting = "video" if spec["env_kwargs"].get("distractor") == "video" else "none"
     size = spec["env_kwargs"]["image_size"]
-    return f"{task}_{setting}_{spec['method']}_s{spec['seed']}_{size}px_{spec['env_kwargs']['action_repeat'] * spec['steps']}"
+    precision = "" if precision_of(spec) == "bf16" else f"_{precision_of(spec)}"
+    steps = spec["env_kwargs"]["action_repeat"] * spec["steps"]
+    return f"{task}_{setting}_{spec['method']}_s{spec['seed']}_{size}px_{steps}{precision}"
+
+
+def method_label(method: str, precision: str) -> str:
+    """The method's label, with its precision unless bf16."""
+    return METHOD_LABELS[method] + ("" if precision == "bf16" else f", {precision}")
 
 
 def make_specs(args: argparse.Namespace) -> list[RunSpec]:
@@ -152,7 +180,13 @@ def make_specs(args: argparse.Namespace) -> list[RunSpec]:
                 env_kwargs["render_quality"] = "fast"
             for method in args.methods:
                 for seed in args.seeds:
-                    model_kwargs: dict[str, Any] = {**PLANET_MODEL_KWARGS, "precision": args.precision}
+                    # The benchmark's scale, less what the method sets itself (drq_paper's batch 512); nested dicts
+                    # (policy_kwargs) merge key by key in make_model.
+                    own = METHOD_KWARGS.get(method, {})
+                    model_kwargs: dict[str, Any] = {
+                        key: value for key, value in PLANET_MODEL_KWARGS.items() if isinstance(value, dict) or key not in own
+                    }
+                    model_kwargs["precision"] = args.precision
                     if args.quick:
                         model_kwargs.update(batch_size=16, learning_starts=50, policy_kwargs={"net_arch": [32, 32]})
                     spec = RunSpec(
@@ -203,6 +237,7 @@ def summary_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
             "setting": setting_of(result),
             "seed": spec["seed"],
             "image_size": spec["env_kwargs"]["image_size"],
+            "precision": precision_of(spec),
             "env_steps": result["env_steps"],
             "final_return": result["final_return"],
             "wall_s": result["seconds"],
@@ -216,6 +251,19 @@ def summary_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def _group(rows: list[dict[str, Any]], **match: Any) -> list[dict[str, Any]]:
     return [row for row in rows if all(row[key] == value for key, value in match.items())]
+
+
+def _variants(rows: list[dict[str, Any]]) -> list[tuple[str, int, str]]:
+    """The (method, image size, precision) of summary rows, in the order of :data:`METHOD_CHOICES`, larger images
+    first, bf16 first."""
+    present = {(row["method"], row["image_size"], row["precision"]) for row in rows}
+    return sorted(present, key=lambda v: (METHOD_CHOICES.index(v[0]), -v[1], v[2] != "bf16", v[2]))
+
+
+def _variant(result: dict[str, Any]) -> dict[str, Any]:
+    """A result's (method, image size, precision) as the keys of a summary row."""
+    spec = result["spec"]
+    return {"method": spec["method"], "image_size": spec["env_kwargs"]["image_size"], "precision": precision_of(spec)}
 
 
 def summarize(results: list[dict[str, Any]], args: argparse.Namespace) -> str:
@@ -232,29 +280,32 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace) -> str:
             "| method | setting | px | seeds | return (mean ± SE) | min per run | agent steps / s |",
             "|---|---|---|---|---|---|---|",
         ]
+        variants = _variants(task_rows)
         for setting in SETTINGS:
-            for method in METHOD_CHOICES:
-                for size in sorted({row["image_size"] for row in task_rows}, reverse=True):
-                    chosen = _group(task_rows, setting=setting, method=method, image_size=size)
-                    if not chosen:
-                        continue
-                    mean, sem = mean_and_sem([row["final_return"] for row in chosen])
-                    minutes = np.mean([row["wall_s"] for row in chosen]) / 60
-                    speed = np.mean([row["agent_steps_per_s"] for row in chosen])
-                    lines.append(
-                        f"| ours: {METHOD_LABELS[method]} | {SETTING_LABELS[setting]} | {size} | {len(chosen)} | "
-                        f"{format_mean_sem(mean, sem)} | {minutes:.0f} | {speed:.2f} |"
-                    )
+            for method, size, precision in variants:
+                chosen = _group(task_rows, setting=setting, method=method, image_size=size, precision=precision)
+                if not chosen:
+                    continue
+                mean, sem = mean_and_sem([row["final_return"] for row in chosen])
+                minutes = np.mean([row["wall_s"] for row in chosen]) / 60
+                speed = np.mean([row["agent_steps_per_s"] for row in chosen])
+                lines.append(
+                    f"| ours: {method_label(method, precision)} | {SETTING_LABELS[setting]} | {size} | {len(chosen)} | "
+                    f"{format_mean_sem(mean, sem)} | {minutes:.0f} | {speed:.2f} |"
+                )
         for name, (mean, std) in PUBLISHED_ROWS[task].items():
             lines.append(f"| published: {name} | no distractor | 84 | 10 | {mean} ± {std} (std) | | |")
         lines += ["", f"Published rows: {PUBLISHED_SOURCE}.", ""]
-        ours_drq = _group(task_rows, setting="none", method="drq", image_size=84)
-        if ours_drq:
+        for method, size, precision in variants:
+            ours_drq = _group(task_rows, setting="none", method=method, image_size=size, precision=precision)
+            if method not in DRQ_METHODS or size != 84 or not ours_drq:
+                continue
             mean, sem = mean_and_sem([row["final_return"] for row in ours_drq])
             verdict = "meets" if mean >= DRQ_AIM[task] else "falls short of"
             lines += [
-                f"Our DrQ ({len(ours_drq)} seeds): {format_mean_sem(mean, sem)}, which {verdict} the aim of "
-                f"{DRQ_AIM[task]} (DrQ's published mean minus one published std).",
+                f"Our {method_label(method, precision)} ({len(ours_drq)} seed{'s' * (len(ours_drq) != 1)}): "
+                f"{format_mean_sem(mean, sem)}, which "
+                f"{verdict} the aim of {DRQ_AIM[task]} (DrQ's published mean minus one published std).",
                 "",
             ]
         zero_shot_keys = [f"zero_shot_{name.replace(' ', '_')}" for name in ZERO_SHOT]
@@ -266,19 +317,17 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace) -> str:
                 "| method | px | seeds | clean | " + " | ".join(ZERO_SHOT) + " | kept: " + " | kept: ".join(ZERO_SHOT) + " |",
                 "|---|---|---|---|" + "---|" * (2 * len(ZERO_SHOT)),
             ]
-            for method in METHOD_CHOICES:
-                for size in sorted({row["image_size"] for row in clean}, reverse=True):
-                    chosen = _group(clean, method=method, image_size=size)
-                    if not chosen:
-                        continue
-                    base = [row["final_return"] for row in chosen]
-                    cells = [format_mean_sem(*mean_and_sem(base))]
-                    kept = []
-                    for key in zero_shot_keys:
-                        values = [row[key] for row in chosen]
-                        cells.append(format_mean_sem(*mean_and_sem(values)))
-                        kept.append(f"{np.mean(values) / np.mean(base):.2f}" if np.mean(base) > 0 else "n/a")
-                    lines.append(f"| {METHOD_LABELS[method]} | {size} | {len(chosen)} | " + " | ".join(cells + kept) + " |")
+            for method, size, precision in _variants(clean):
+                chosen = _group(clean, method=method, image_size=size, precision=precision)
+                base = [row["final_return"] for row in chosen]
+                cells = [format_mean_sem(*mean_and_sem(base))]
+                kept = []
+                for key in zero_shot_keys:
+                    values = [row[key] for row in chosen]
+                    cells.append(format_mean_sem(*mean_and_sem(values)))
+                    kept.append(f"{np.mean(values) / np.mean(base):.2f}" if np.mean(base) > 0 else "n/a")
+                label = method_label(method, precision)
+                lines.append(f"| {label} | {size} | {len(chosen)} | " + " | ".join(cells + kept) + " |")
             lines.append("")
         published_curve = DRQ_PUBLISHED_CURVE.get(task)
         curves = [result for result in results if task_of(result) == task and result.get("curve")]
@@ -309,26 +358,23 @@ def plot(results: list[dict[str, Any]], args: argparse.Namespace, output: Path) 
         repeat = TASKS[task][2]
         for setting in SETTINGS:
             panel = f"{task}, {SETTING_LABELS[setting]}"
-            for method in METHOD_CHOICES:
-                chosen = [
-                    result
-                    for result in results
-                    if task_of(result) == task
-                    and setting_of(result) == setting
-                    and result["spec"]["method"] == method
-                    and result.get("curve")
+            chosen = [
+                result
+                for result in results
+                if task_of(result) == task and setting_of(result) == setting and result.get("curve")
+            ]
+            for method, size, precision in _variants([_variant(result) for result in chosen]):
+                variant = {"method": method, "image_size": size, "precision": precision}
+                sized = [result for result in chosen if _variant(result) == variant]
+                length = min(len(result["curve"]) for result in sized)
+                steps = np.array([point["env_steps"] for point in sized[0]["curve"][:length]])
+                values = np.array([[point["mean_return"] for point in result["curve"][:length]] for result in sized])
+                mean, sem = mean_and_sem_along(values, axis=0)
+                label = f"{method_label(method, precision)}, {size} px"
+                curves.setdefault(panel, {})[label] = AggregateCurve(steps, mean, sem, len(sized))
+                runs.setdefault(panel, {})[label] = [
+                    Run(label, panel, Path(result["spec"]["folder"]), result["spec"]["seed"], repeat) for result in sized
                 ]
-                for size in sorted({result["spec"]["env_kwargs"]["image_size"] for result in chosen}, reverse=True):
-                    sized = [result for result in chosen if result["spec"]["env_kwargs"]["image_size"] == size]
-                    length = min(len(result["curve"]) for result in sized)
-                    steps = np.array([point["env_steps"] for point in sized[0]["curve"][:length]])
-                    values = np.array([[point["mean_return"] for point in result["curve"][:length]] for result in sized])
-                    mean, sem = mean_and_sem_along(values, axis=0)
-                    label = f"{METHOD_LABELS[method]}, {size} px"
-                    curves.setdefault(panel, {})[label] = AggregateCurve(steps, mean, sem, len(sized))
-                    runs.setdefault(panel, {})[label] = [
-                        Run(label, panel, Path(result["spec"]["folder"]), result["spec"]["seed"], repeat) for result in sized
-                    ]
             if panel in curves and setting == "none" and task in DRQ_PUBLISHED_CURVE:
                 published = DRQ_PUBLISHED_CURVE[task]
                 label = "DrQ, published mean of 10 seeds"
@@ -370,7 +416,8 @@ def main() -> None:
     grid = BenchmarkGrid(make_specs(args), report, published_runs=PUBLISHED / "runs", name=run_name, restore=not args.quick)
     results, wall = collect_results(grid, args)
     header = sweep_header(results, len(grid.specs), args.workers, wall)
-    text = f"{header} Torch threads per run: {args.threads}; precision {args.precision}.\n\n{summarize(results, args)}"
+    precision = "precision bf16 where a label names none"
+    text = f"{header} Torch threads per run: {args.threads}; {precision}.\n\n{summarize(results, args)}"
     print(text)
     data = {"machine": describe_machine(), "rows": summary_rows(results), "published": PUBLISHED_ROWS}
     files = write_summary(output, text, data)

@@ -118,6 +118,11 @@ def test_unknown_policy_alias():
             {"policy_kwargs": {"ortho_init": False, "conv_init": "orthogonal"}},
             "conv_init='orthogonal' chooses the kernels of ortho_init=True, but ortho_init is False",
         ),
+        ({"policy_kwargs": {"squash_log_det": "clip"}}, "Unknown squash_log_det 'clip'; accepted: epsilon, exact"),
+        (
+            {"use_sde": True, "policy_kwargs": {"squash_log_det": "exact"}},
+            "squash_log_det='exact' replaces the squashed Gaussian's log-determinant, but use_sde=True",
+        ),
     ],
 )
 def test_bad_arguments(overrides, message):

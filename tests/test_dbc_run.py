@@ -184,6 +184,22 @@ def test_drq_conv_init_reaches_the_shared_trunk_and_survives_save_load(tmp_path)
     assert loaded.policy.conv_init == "orthogonal"
 
 
+def test_drq_exact_squash_log_det_reaches_the_actor_trains_and_survives_save_load(tmp_path):
+    from sb3_dbc.common.distributions import ExactSquashedDiagGaussianDistribution
+
+    assert not isinstance(
+        DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs()).actor.action_dist, ExactSquashedDiagGaussianDistribution
+    )
+    policy_kwargs = {"net_arch": [32, 32], "features_extractor_kwargs": {"features_dim": 8}, "squash_log_det": "exact"}
+    model = DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(policy_kwargs=policy_kwargs))
+    assert isinstance(model.actor.action_dist, ExactSquashedDiagGaussianDistribution)
+    model.learn(60)
+    model.save(tmp_path / "model.zip")
+    loaded = DBCSAC.load(tmp_path / "model.zip")
+    assert loaded.policy.squash_log_det == loaded.actor.squash_log_det == "exact"
+    assert isinstance(loaded.actor.action_dist, ExactSquashedDiagGaussianDistribution)
+
+
 def test_frame_stacked_envs_get_the_frame_stack_buffer():
     pytest.importorskip("sb3_dbc.buffers", reason="sb3_dbc.buffers (FrameStackReplayBuffer) is not there yet")
     from sb3_dbc import FrameStackReplayBuffer

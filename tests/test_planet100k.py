@@ -123,6 +123,24 @@ def test_specs_follow_the_benchmark_protocol():
     assert video.env_kwargs["distractor"] == "video" and video.zero_shot == {}
 
 
+def test_a_method_s_own_settings_win_over_the_benchmark_scale_and_precision_names_the_folder():
+    paper = planet.make_specs(_args(methods=["drq_paper"], seeds=[0], precision="float32"))[0]
+    kwargs = merge_kwargs(sweep.CPU_MODEL_KWARGS, sweep.METHOD_KWARGS["drq_paper"], paper.model_kwargs)
+    assert kwargs["batch_size"] == 512 and kwargs["precision"] == "float32"
+    assert kwargs["policy_kwargs"] == {
+        "net_arch": [1024, 1024],
+        "features_extractor_kwargs": {"features_dim": 50, "use_tanh": True},
+        "conv_init": "orthogonal",
+        "squash_log_det": "exact",
+    }
+    assert kwargs["augmentation_kwargs"] == {"pad": 4, "target_copies": 2, "q_copies": 2}
+    # A float32 run never continues a bf16 run's checkpoints: its folder says float32 (bf16 folders keep their names).
+    assert Path(paper.folder).name == "cartpole-swingup_none_drq_paper_s0_84px_100000_float32"
+    drq = planet.make_specs(_args(methods=["drq"], seeds=[0], precision="float32"))[0]
+    assert Path(drq.folder).name == "cartpole-swingup_none_drq_s0_84px_100000_float32"
+    assert drq.model_kwargs["batch_size"] == 128
+
+
 def _fake_result(spec: RunSpec, final: float, zero_shot: float) -> dict:
     curve = [{"timesteps": 1250, "env_steps": 10_000, "mean_return": final / 2, "returns": [final / 2], "seconds": 60}]
     return {
@@ -146,6 +164,7 @@ def test_summary_puts_ours_next_to_the_published_rows_and_judges_the_drq_aim():
         "setting": "none",
         "seed": 0,
         "image_size": 84,
+        "precision": "bf16",
         "env_steps": 100_000,
         "final_return": 700.0,
         "wall_s": 3600.0,
@@ -161,6 +180,12 @@ def test_summary_puts_ours_next_to_the_published_rows_and_judges_the_drq_aim():
     short = [replace(spec) for spec in specs if spec.method == "drq"]
     text = planet.summarize([_fake_result(spec, 600.0, 0.0) for spec in short], _args())
     assert "which falls short of the aim of 667" in text
+    # Runs in another precision are rows of their own, named by it.
+    float32 = planet.make_specs(_args(methods=["drq"], seeds=[0], precision="float32"))
+    text = planet.summarize(results + [_fake_result(spec, 750.0, 0.0) for spec in float32], _args())
+    assert "| ours: DrQ (K = M = 2) | no distractor | 84 | 2 | 680.0 ± 20.0 | 60 | 3.47 |" in text
+    assert "| ours: DrQ (K = M = 2), float32 | no distractor | 84 | 1 | 750.0 ± n/a | 60 | 3.47 |" in text
+    assert "Our DrQ (K = M = 2), float32 (1 seed): 750.0 ± n/a, which meets the aim of 667" in text
 
 
 def test_the_published_seed_range_brackets_the_published_mean_curve():

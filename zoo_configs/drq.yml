@@ -14,7 +14,8 @@
 # on the observations encoded again: update_order sequential).
 # DrQ's temperature loss on alpha (ent_coef_loss_on ent_coef; SB3's is on log(alpha)).
 # Differences that remain (a constant factor Adam removes, or SB3's conventions): the critic loss carries SB3's 0.5;
-# the tanh correction of the log-probability has SB3's 1e-6 inside its log.
+# the tanh correction of the log-probability has SB3's 1e-6 inside its log (DrQ's exact one: policy_kwargs
+# squash_log_det='exact'; benchmarks/planet100k.py's drq_paper has it with batch 512).
 #
 # Budget: n_timesteps counts agent steps. The PlaNet benchmark's 100k environment steps are 100000 / action repeat
 # agent steps (cartpole 12500; ball_in_cup, reacher, cheetah 25000; walker, finger 50000): each entry's n_timesteps.

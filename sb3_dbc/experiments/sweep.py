@@ -100,6 +100,19 @@ METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
             "ent_coef_loss_on": "log_ent_coef",
         },
     ),
+    # DrQ as in its paper's runs, a GPU cell (four times the conv work of drq per step): batch 512, which DrQ's
+    # repository names the setting "to reproduce the paper", and DrQ's exact log-determinant of the tanh squashing;
+    # with --precision float32 it is DrQ's float32 too. (drq keeps batch 128 and SB3's log-determinant, so that its
+    # seeds stay one configuration.)
+    "drq_paper": (
+        "EncoderSAC",
+        "DrQ (K = M = 2), batch 512, exact tanh log-det",
+        {
+            **DRQ_KWARGS,
+            "batch_size": 512,
+            "policy_kwargs": {**DRQ_KWARGS["policy_kwargs"], "squash_log_det": "exact"},
+        },
+    ),
     # Robust DBC as published (zoo_configs/dbcsac_robust_published.yml), its method-defining settings only: the
     # scaffold's batch, widths and rates stay those of every other method.
     "dbcsac_robust_published": (
@@ -389,7 +402,8 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
         curve = CurveEvaluation(spec, lambda seed: Monitor(make_dmc_env(spec.domain, spec.task, seed=seed, **eval_kwargs)))
         checkpoints = folder / "checkpoints"
         if complete_checkpoints(checkpoints):
-            model, _ = load_checkpoint(checkpoints, env, device="cpu")
+            # The device the run would be built on (SB3's "auto": a GPU where there is one), not where it was saved.
+            model, _ = load_checkpoint(checkpoints, env, device=spec.model_kwargs.get("device", "auto"))
             resumed_from = int(model.num_timesteps)
             curve.resume_at(resumed_from)
         else:

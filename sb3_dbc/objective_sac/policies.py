@@ -14,6 +14,7 @@ from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 
 from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_choice, check_keys
+from sb3_dbc.common.distributions import SQUASH_LOG_DETS, ExactSquashedDiagGaussianDistribution
 from sb3_dbc.common.torch_layers import (
     CONV_INITS,
     DBCEncoder,
@@ -94,19 +95,31 @@ class DBCActor(Actor):
     own head.
 
     :param log_std_bounds: ``(low, high)`` of the log standard deviation
+    :param squash_log_det: the log-determinant of the tanh squashing in the log-probabilities: ``"epsilon"`` (SB3's
+        ``log(1 - a^2 + 1e-6)``) or ``"exact"`` (DrQ's: :mod:`sb3_dbc.common.distributions`); not with gSDE
     :param args: positional arguments of :class:`stable_baselines3.sac.policies.Actor`
     :param kwargs: keyword arguments of :class:`stable_baselines3.sac.policies.Actor`
     """
 
     features_extractor: DetachedTrunkExtractor
 
-    def __init__(self, *args, log_std_bounds: tuple[float, float] = (-10.0, 2.0), **kwargs) -> None:
+    def __init__(
+        self, *args, log_std_bounds: tuple[float, float] = (-10.0, 2.0), squash_log_det: str = "epsilon", **kwargs
+    ) -> None:
         super().__init__(*args, **kwargs)
         self.log_std_bounds = (float(log_std_bounds[0]), float(log_std_bounds[1]))
+        self.squash_log_det = check_choice("squash_log_det", squash_log_det, SQUASH_LOG_DETS)
+        if self.squash_log_det == "exact":
+            if self.use_sde:
+                raise ValueError(
+                    "squash_log_det='exact' replaces the squashed Gaussian's log-determinant, but use_sde=True uses "
+                    "gSDE's distribution: leave squash_log_det out (or 'epsilon') with gSDE"
+                )
+            self.action_dist = ExactSquashedDiagGaussianDistribution(self.action_dist.action_dim)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
-        data.update(log_std_bounds=self.log_std_bounds)
+        data.update(log_std_bounds=self.log_std_bounds, squash_log_det=self.squash_log_det)
         return data
 
     def _dist_params(self, features: th.Tensor) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
@@ -175,6 +188,8 @@ class DBCPolicy(SACPolicy):
         convs, zero biases) instead of PyTorch's defaults
     :param conv_init: the conv kernels' initialisation with ``ortho_init``: ``"delta_orthogonal"`` (the SAC-AE / DBC
         authors') or ``"orthogonal"`` (DrQ's: :func:`~sb3_dbc.common.torch_layers.orthogonal_init`)
+    :param squash_log_det: the log-determinant of the actor's tanh squashing: ``"epsilon"`` (SB3's and the DBC
+        authors' ``log(1 - a^2 + 1e-6)``) or ``"exact"`` (DrQ's, :mod:`sb3_dbc.common.distributions`)
     :param aux_objective_class: the auxiliary objective (set by ObjectiveSAC from its objective arguments)
     :param aux_objective_kwargs: its keyword arguments (set by ObjectiveSAC)
     """
@@ -206,6 +221,7 @@ class DBCPolicy(SACPolicy):
         log_std_bounds: tuple[float, float] = (-10.0, 2.0),
         ortho_init: bool = True,
         conv_init: str = "delta_orthogonal",
+        squash_log_det: str = "epsilon",
         aux_objective_class: type[AuxiliaryObjective] = NoAuxiliaryObjective,
         aux_objective_kwargs: dict[str, Any] | None = None,
     ):
@@ -237,6 +253,7 @@ class DBCPolicy(SACPolicy):
                 f"conv_init={conv_init!r} chooses the kernels of ortho_init=True, but ortho_init is False (PyTorch's "
                 "default initialisation): set ortho_init=True or leave conv_init out"
             )
+        self.squash_log_det = check_choice("squash_log_det", squash_log_det, SQUASH_LOG_DETS)
         self.aux_objective_class = aux_objective_class
         self.aux_objective_kwargs = dict(aux_objective_kwargs or {})
         super().__init__(
@@ -300,7 +317,7 @@ class DBCPolicy(SACPolicy):
         if features_extractor is None:
             raise ValueError("DBCPolicy.make_actor needs the DetachedTrunkExtractor that shares the critic's trunk")
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return DBCActor(**actor_kwargs, log_std_bounds=self.log_std_bounds).to(self.device)
+        return DBCActor(**actor_kwargs, log_std_bounds=self.log_std_bounds, squash_log_det=self.squash_log_det).to(self.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -308,6 +325,7 @@ class DBCPolicy(SACPolicy):
             log_std_bounds=self.log_std_bounds,
             ortho_init=self.ortho_init,
             conv_init=self.conv_init,
+            squash_log_det=self.squash_log_det,
             aux_objective_class=self.aux_objective_class,
             aux_objective_kwargs=self.aux_objective_kwargs,
         )
