@@ -6,6 +6,11 @@ import os
 # rarely installed. Respect a user's explicit choice, set before the first dm-control import.
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+from sb3_dbc.common.native_libraries import preload_triton  # noqa: E402
+
+# Before dm-control's rendering loads Mesa: Triton's LLVM and Mesa's clash when Triton comes second.
+preload_triton()
+
 from sb3_dbc.analysis import (  # noqa: E402
     distractor_gallery,
     evaluate_zero_shot,
