@@ -8,7 +8,14 @@ deterministic episodes on fresh seeds and prints, per episode: the return, the s
 upright (cos(angle) > 0.9) and below horizontal (cos(angle) < 0), the median angular speed, the median distance of
 the cart from the centre, the net number of full turns, and cos(angle) every 10th agent step.
 
-Run: ``python benchmarks/cartpole_behaviour.py RUN_FOLDER/model.zip [--episodes 2]`` (about 30 s per episode).
+With ``--actor`` it also samples the actor's squashed Gaussian at the episode's states and prints what the tanh
+log-determinant does there: the share of samples ``u`` with ``|u| > 5``, where SB3's ``log(1 - a^2 + 1e-6)`` and the
+exact ``log(1 - tanh(u)^2)`` (DrQ's) differ by more than 2.5% of ``1 - a^2``, and the entropy estimate ``-log pi``
+with each, against the model's target entropy and temperature. If the two estimates agree at the states the policy
+visits, the choice of log-determinant cannot steer its temperature there.
+
+Run: ``python benchmarks/cartpole_behaviour.py RUN_FOLDER/model.zip [--episodes 2] [--actor]`` (about 30 s per
+episode).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ import numpy as np
 import torch as th
 
 from sb3_dbc import make_dmc_env
+from sb3_dbc.common.distributions import tanh_log_abs_det
 from sb3_dbc.objective_sac.saving import SAVED_CLASS_KEY, read_saved_data
 
 #: The PlaNet benchmark's cartpole-swingup env (benchmarks/planet100k.py).
@@ -41,8 +49,9 @@ def episode_behaviour(model, seed: int, env_kwargs: dict | None = None) -> dict[
     env = make_dmc_env("cartpole", "swingup", seed=seed, **env_kwargs)
     observation, _ = env.reset(seed=seed)
     physics = env.unwrapped.physics
-    cosines, velocities, carts, rewards, done = [], [], [], [], False
+    cosines, velocities, carts, rewards, observations, done = [], [], [], [], [], False
     while not done:
+        observations.append(observation)
         action, _ = model.predict(observation, deterministic=True)
         observation, reward, terminated, truncated, _ = env.step(action)
         done = terminated or truncated
@@ -62,6 +71,43 @@ def episode_behaviour(model, seed: int, env_kwargs: dict | None = None) -> dict[
         # The angle the velocities integrate to over the episode (the last velocity of each agent step, so rough).
         "net_turns": float(abs(np.sum(vel)) * seconds_per_agent_step / (2 * np.pi)),
         "cosines": cosines[::10],
+        "observations": np.stack(observations),
+    }
+
+
+#: Where SB3's epsilon log-determinant departs from the exact one by more than 2.5% of 1 - a^2 (4 exp(-10) = 1.8e-4).
+SATURATED_U = 5.0
+
+
+def actor_saturation(model, observations: np.ndarray, samples: int = 64, seed: int = 0) -> dict[str, float]:
+    """The actor's squashed Gaussian at ``observations``: ``samples`` draws of ``u`` per state (a seeded generator),
+    the share with ``|u| > 5``, and the entropy estimate ``-log pi(a)`` averaged over states and draws with SB3's
+    log-determinant ``log(1 - tanh(u)^2 + 1e-6)`` (computed on the float32 action, as SB3 does) and with the exact one.
+
+    :param model: a SAC-family model whose actor has ``get_action_dist_params``
+    :param observations: a batch of the env's observations
+    :param samples: draws per state
+    :param seed: seed of the draws
+    :return: ``saturated`` (share), ``entropy_epsilon``, ``entropy_exact``, ``median_std``, ``mean_saturated``
+        (share of states whose mean action ``|tanh(mean)|`` exceeds 0.99)
+    """
+    actor = model.policy.actor
+    with th.no_grad():
+        obs, _ = model.policy.obs_to_tensor(observations)
+        mean, log_std, _ = actor.get_action_dist_params(obs)
+        mean, log_std = mean.float(), log_std.float()
+        generator = th.Generator(device=mean.device).manual_seed(seed)
+        noise = th.randn((samples, *mean.shape), generator=generator, device=mean.device)
+        u = mean + log_std.exp() * noise  # (samples, states, action_dim)
+        gaussian = th.distributions.Normal(mean, log_std.exp()).log_prob(u).sum(-1)
+        epsilon_det = th.log(1 - th.tanh(u) ** 2 + 1e-6).sum(-1)
+        exact_det = tanh_log_abs_det(u).sum(-1)
+    return {
+        "saturated": float((u.abs() > SATURATED_U).float().mean()),
+        "entropy_epsilon": float(-(gaussian - epsilon_det).mean()),
+        "entropy_exact": float(-(gaussian - exact_det).mean()),
+        "median_std": float(log_std.exp().median()),
+        "mean_saturated": float((th.tanh(mean).abs() > 0.99).float().mean()),
     }
 
 
@@ -70,10 +116,19 @@ def main() -> None:
     parser.add_argument("model", help="a run's model.zip")
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--seed", type=int, default=5000, help="the first episode's seed (fresh: not a training one)")
+    parser.add_argument("--actor", action="store_true", help="also the actor's saturation and entropy estimates")
     args = parser.parse_args()
     th.set_num_threads(1)
     model = load_model(args.model)
     print(f"{args.model}: {type(model).__name__}, {model.num_timesteps} agent steps")
+    if args.actor:
+        squash = getattr(model.policy, "squash_log_det", "epsilon")
+        log_ent_coef = getattr(model, "log_ent_coef", None)  # None: a fixed coefficient
+        temperature = float(th.exp(log_ent_coef.detach()) if log_ent_coef is not None else model.ent_coef_tensor)
+        print(
+            f"  trained with the {squash} log-determinant; temperature {temperature:.4f}, "
+            f"target entropy {model.target_entropy}"
+        )
     for seed in range(args.seed, args.seed + args.episodes):
         b = episode_behaviour(model, seed)
         print(
@@ -83,6 +138,14 @@ def main() -> None:
             f"about {b['net_turns']:.1f} net turns"
         )
         print("  cos(angle) every 10th agent step: " + " ".join(f"{c:+.2f}" for c in b["cosines"]))
+        if args.actor:
+            a = actor_saturation(model, b["observations"], seed=seed)
+            print(
+                f"  actor at these states (64 draws each): |u| > {SATURATED_U:g} in {a['saturated']:.1%} of draws, mean "
+                f"action saturated (|a| > 0.99) at {a['mean_saturated']:.0%} of states, median std {a['median_std']:.3f}; "
+                f"entropy estimate -log pi {a['entropy_epsilon']:+.3f} with SB3's log-determinant, "
+                f"{a['entropy_exact']:+.3f} with the exact one"
+            )
 
 
 if __name__ == "__main__":

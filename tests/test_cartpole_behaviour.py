@@ -1,5 +1,8 @@
 """benchmarks/cartpole_behaviour.py: a policy's episode described from the physics."""
 
+import numpy as np
+import pytest
+import torch as th
 from benchmark_modules import load_benchmark
 
 from sb3_dbc import DBCSAC
@@ -20,3 +23,24 @@ def test_an_episode_is_described_by_the_poles_angle_speed_and_the_carts_place(tm
     assert len(episode["cosines"]) == 13 and all(-1 <= c <= 1 for c in episode["cosines"])
     # The swing-up task starts with the pole hanging down.
     assert episode["cosines"][0] < -0.9
+
+
+def test_the_actors_saturation_and_both_entropy_estimates_at_visited_states(tmp_path):
+    behaviour = load_benchmark("cartpole_behaviour")
+    env_kwargs = {"image_size": 32, "action_repeat": 8, "frame_stack": 3}
+    env = behaviour.make_dmc_env("cartpole", "swingup", seed=0, **env_kwargs)
+    model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs={"net_arch": [8]}, seed=0)
+    observations = np.stack([env.reset(seed=seed)[0] for seed in range(3)])
+    wide = behaviour.actor_saturation(model, observations, samples=256)
+    assert wide["saturated"] < 0.05 and wide["mean_saturated"] == 0  # an untrained actor: std about 1, mean about 0
+    # Unsaturated, the two log-determinants agree to ~1e-6 per draw.
+    assert abs(wide["entropy_epsilon"] - wide["entropy_exact"]) < 1e-3
+    # A mean far out in the tail: every draw saturates, SB3's estimate stops at log(1e-6) and the exact one does not.
+    with th.no_grad():
+        model.policy.actor.mu.bias.fill_(20.0)
+        model.policy.actor.mu.weight.zero_()
+    far = behaviour.actor_saturation(model, observations, samples=256)
+    assert far["saturated"] == 1 and far["mean_saturated"] == 1
+    # Per draw: exact log|da/du| is about 2 log 2 - 2u = -38.6 at u = 20; SB3's is log(1e-6) = -13.8.
+    assert far["entropy_epsilon"] - far["entropy_exact"] == pytest.approx(-13.8155 + 38.6137, abs=0.5)
+    assert behaviour.actor_saturation(model, observations, samples=256) == far  # seeded draws

@@ -41,6 +41,10 @@ def test_a_killed_run_continues_from_its_checkpoint_and_keeps_its_curve(tmp_path
     assert reference["resumed_from"] is None
     assert [point["timesteps"] for point in reference["curve"]] == list(range(20, 161, 20))
     assert not (tmp_path / "uninterrupted" / "checkpoints").exists()  # removed once the run is complete
+    # Every point holds the means of what training logged since the previous one (training starts at step 10).
+    for point in reference["curve"]:
+        assert {"ent_coef", "entropy", "critic_loss", "actor_loss"} <= set(point["train"]), point["train"]
+        assert "n_updates" not in point["train"] and 0 < point["train"]["ent_coef"] < 1
 
     spec = tiny_spec(tmp_path / "killed")
     process = multiprocessing.get_context("spawn").Process(target=train_run, args=(spec,))
@@ -65,6 +69,17 @@ def test_a_killed_run_continues_from_its_checkpoint_and_keeps_its_curve(tmp_path
     assert not checkpoints.exists()
     stored = json.loads((tmp_path / "killed" / "result.json").read_text())
     assert sweep.load_result(spec) == stored  # a rerun of the sweep skips it
+
+
+def test_a_curve_point_holds_the_means_of_the_training_values_logged_since_the_previous_point(tmp_path):
+    curve = sweep.CurveEvaluation(tiny_spec(tmp_path), make_env=None)
+    curve.record_training({"train/ent_coef": 0.1, "train/critic_loss": 4.0, "train/n_updates": 5, "rollout/ep_len": 9})
+    curve.record_training({"train/ent_coef": 0.3, "train/learning_rate": 1e-3})
+    curve.add(20, [1.0])
+    curve.add(40, [2.0])  # nothing logged in between: no training values
+    first, second = json.loads((tmp_path / "curve.json").read_text())
+    assert first["train"] == pytest.approx({"ent_coef": 0.2, "critic_loss": 4.0})
+    assert "train" not in second and second["env_steps"] == 40 * 8
 
 
 def test_checkpointed_specs_refuse_probes_and_bad_frequencies(tmp_path):

@@ -269,6 +269,11 @@ class CurveEvaluation:
     episodes on a fresh env seeded ``seed + 1000 + k`` for the k-th evaluation, each point appended to
     ``<folder>/curve.json`` at once. A resumed run keeps the stored points up to its checkpoint's step and goes on.
 
+    Each point also holds ``"train"``: the mean, over the agent steps since the previous point, of every
+    ``train/...`` value the model logged (SB3's logger: ``ent_coef``, ``entropy``, ``critic_loss``, ``actor_loss``,
+    the objective's losses), so a curve shows how the temperature and the losses moved without a rerun. Reading
+    them changes nothing the run computes.
+
     Built by :func:`train_run` for specs with ``checkpoint_freq``; :meth:`callback` gives the SB3 callback.
 
     :param spec: the run (``eval_freq``, ``eval_episodes``, ``seed``, ``steps``, the env settings, ``folder``).
@@ -282,6 +287,8 @@ class CurveEvaluation:
         self.seconds_before = 0.0  # run time of the work a resumed run keeps (its earlier segments)
         self.evaluation_seconds = 0.0  # this segment's time in evaluations
         self._clock = time.perf_counter()
+        self._train_sums: dict[str, float] = {}
+        self._train_counts: dict[str, int] = {}
 
     def resume_at(self, step: int) -> None:
         """Keep the stored points up to ``step`` (the checkpoint a run resumes from) and their run time."""
@@ -304,8 +311,27 @@ class CurveEvaluation:
             "returns": returns,
             "seconds": self.seconds(),
         }
+        if self._train_counts:
+            point["train"] = {key: self._train_sums[key] / count for key, count in sorted(self._train_counts.items())}
+        self._train_sums, self._train_counts = {}, {}
         self.points.append(point)
         self._write()
+
+    #: Logged ``train/`` keys that are counters or schedules, not diagnostics.
+    NOT_DIAGNOSTICS = ("n_updates", "learning_rate")
+
+    def record_training(self, logged: dict[str, Any]) -> None:
+        """Add the ``train/...`` values of SB3's logger (``logger.name_to_value``) to the running means of the
+        next point.
+
+        :param logged: the logger's latest values by key
+        """
+        for key, value in logged.items():
+            name = key.removeprefix("train/")
+            if name == key or name in self.NOT_DIAGNOSTICS or not isinstance(value, int | float):
+                continue
+            self._train_sums[name] = self._train_sums.get(name, 0.0) + float(value)
+            self._train_counts[name] = self._train_counts.get(name, 0) + 1
 
     def evaluate(self, model: Any, timesteps: int, episodes: int | None = None) -> list[float]:
         index = len([point for point in self.points if point["timesteps"] < timesteps])
@@ -331,6 +357,8 @@ class CurveEvaluation:
 
         class _Evaluate(BaseCallback):
             def _on_step(self) -> bool:
+                # The values of the last train() call (SB3 calls it between env steps).
+                curve.record_training(self.model.logger.name_to_value)
                 step = int(self.model.num_timesteps)
                 freq = curve.spec.eval_freq
                 done = {point["timesteps"] for point in curve.points}

@@ -338,7 +338,7 @@ class GradientStep:
             self.critic.requires_grad_(True)
         actor_loss = (ent_coef * log_prob - min_q).mean()
         self._step(actor_loss, [self.actor.optimizer])
-        metrics = {"actor_loss": actor_loss.detach()}
+        metrics = {"actor_loss": actor_loss.detach(), "entropy": -log_prob.detach().mean()}
         if self.ent_coef_optimizer is not None:
             entropy_gap = (log_prob + self.target_entropy).detach()  # type: ignore[operator]
             if self.ent_coef_loss_on == "ent_coef":  # the DBC and DrQ authors': alpha * (-log_prob - target)
