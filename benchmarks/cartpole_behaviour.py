@@ -12,7 +12,9 @@ With ``--actor`` it also samples the actor's squashed Gaussian at the episode's 
 log-determinant does there: the share of samples ``u`` with ``|u| > 5``, where SB3's ``log(1 - a^2 + 1e-6)`` and the
 exact ``log(1 - tanh(u)^2)`` (DrQ's) differ by more than 2.5% of ``1 - a^2``, and the entropy estimate ``-log pi``
 with each, against the model's target entropy and temperature. If the two estimates agree at the states the policy
-visits, the choice of log-determinant cannot steer its temperature there.
+visits, the choice of log-determinant cannot steer its temperature there. It also prints how far the critic's Q
+values spread over the actions at those states: a critic that hardly tells actions apart gives the actor nothing to
+commit to.
 
 Run: ``python benchmarks/cartpole_behaviour.py RUN_FOLDER/model.zip [--episodes 2] [--actor]`` (about 30 s per
 episode).
@@ -111,6 +113,26 @@ def actor_saturation(model, observations: np.ndarray, samples: int = 64, seed: i
     }
 
 
+def critic_action_spread(model, observations: np.ndarray, n_actions: int = 21) -> dict[str, float]:
+    """How much the critic tells actions apart: at each state, the smaller of the twin Q values for ``n_actions``
+    actions evenly spaced over [-1, 1] (every dimension alike); the median over states of their spread (max - min)
+    and of their maximum (the scale to read the spread against).
+
+    :param model: a SAC-family model whose ``critic(obs, actions)`` gives the twin Q values
+    :param observations: a batch of the env's observations
+    :param n_actions: actions per state
+    :return: ``spread`` and ``q`` (medians over the states)
+    """
+    with th.no_grad():
+        obs, _ = model.policy.obs_to_tensor(observations)
+        n_states, action_dim = len(observations), model.action_space.shape[0]
+        grid = th.linspace(-1.0, 1.0, n_actions, device=obs.device)
+        actions = grid.repeat(n_states).unsqueeze(1).expand(-1, action_dim)  # state-major: n_actions per state
+        repeated = obs.repeat_interleave(n_actions, dim=0)
+        q = th.min(th.cat(model.critic(repeated, actions), dim=1), dim=1).values.float().reshape(n_states, n_actions)
+    return {"spread": float((q.max(1).values - q.min(1).values).median()), "q": float(q.max(1).values.median())}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("model", help="a run's model.zip")
@@ -145,6 +167,11 @@ def main() -> None:
                 f"action saturated (|a| > 0.99) at {a['mean_saturated']:.0%} of states, median std {a['median_std']:.3f}; "
                 f"entropy estimate -log pi {a['entropy_epsilon']:+.3f} with SB3's log-determinant, "
                 f"{a['entropy_exact']:+.3f} with the exact one"
+            )
+            c = critic_action_spread(model, b["observations"])
+            print(
+                f"  critic at these states: Q over 21 actions in [-1, 1] spreads by {c['spread']:.2f} "
+                f"(median over states) around a best Q of {c['q']:.1f}"
             )
 
 

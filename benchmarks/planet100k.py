@@ -20,6 +20,9 @@ parity with float32 ``docs/precision.md`` shows):
   actor and the bisimulation loss read the observations encoded again after the critic step; the default fused
   order reads the one pre-step conv pass), their temperature loss on alpha (``ent_coef_loss_on="ent_coef"``) and
   their 1000 updates at the first learning step (``initial_update_burst=999``);
+- ``dbcsac_authors_tanh``: ``dbcsac_authors`` with the tanh on the latent that the paper's text describes and the
+  authors' code leaves out (``use_tanh=True``): an unbounded latent, scaled by the bisimulation loss to reward
+  units, swamps the one action input of the critic (``benchmarks/cartpole_behaviour.py --actor``);
 - ``sac``: EncoderSAC without augmentation (the DBC paper's "SAC");
 - ``dbcsac_c05_shift``: DBCSAC with ``bisim_discount=0.5`` and random shift (the invariance study's best).
 
@@ -138,7 +141,16 @@ ZERO_SHOT = {
     "natural video": {"distractor": "video", "distractor_kwargs": {"photos": HELD_OUT_PHOTOS}},
     "ideal gas": {"distractor": "ideal_gas"},
 }
-METHOD_CHOICES = ("drq", "drq_delta_init", "drq_paper", "dbcsac", "dbcsac_authors", "sac", "dbcsac_c05_shift")
+METHOD_CHOICES = (
+    "drq",
+    "drq_delta_init",
+    "drq_paper",
+    "dbcsac",
+    "dbcsac_authors",
+    "dbcsac_authors_tanh",
+    "sac",
+    "dbcsac_c05_shift",
+)
 #: The scale of the published agents (over the sweep module's CPU-scale defaults).
 PLANET_MODEL_KWARGS: dict[str, Any] = {
     "batch_size": 128,

@@ -44,3 +44,26 @@ def test_the_actors_saturation_and_both_entropy_estimates_at_visited_states(tmp_
     # Per draw: exact log|da/du| is about 2 log 2 - 2u = -38.6 at u = 20; SB3's is log(1e-6) = -13.8.
     assert far["entropy_epsilon"] - far["entropy_exact"] == pytest.approx(-13.8155 + 38.6137, abs=0.5)
     assert behaviour.actor_saturation(model, observations, samples=256) == far  # seeded draws
+
+
+def test_the_critics_spread_over_actions_is_zero_for_a_critic_blind_to_actions(tmp_path):
+    behaviour = load_benchmark("cartpole_behaviour")
+    env = behaviour.make_dmc_env("cartpole", "swingup", seed=0, image_size=32, action_repeat=8, frame_stack=3)
+    model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs={"net_arch": [8]}, seed=0)
+    observations = np.stack([env.reset(seed=seed)[0] for seed in range(3)])
+    spread = behaviour.critic_action_spread(model, observations)
+    # By hand, one state and one action at a time: the batched grid pairs each state with every action.
+    by_hand = []
+    with th.no_grad():
+        for observation in observations:
+            obs, _ = model.policy.obs_to_tensor(observation[None])
+            q = [min(float(v) for v in model.critic(obs, th.tensor([[a]], dtype=th.float32))) for a in np.linspace(-1, 1, 21)]
+            by_hand.append((max(q) - min(q), max(q)))
+    assert spread["spread"] == pytest.approx(float(np.median([d for d, _ in by_hand])), rel=1e-4, abs=1e-6)
+    assert spread["q"] == pytest.approx(float(np.median([m for _, m in by_hand])), rel=1e-4, abs=1e-6)
+    assert spread["spread"] > 0
+    with th.no_grad():  # Q = the last layer's bias + w * ReLU(...) with w = 0 on everything: the same Q everywhere
+        for q_net in model.critic.q_networks:
+            q_net[-1].weight.zero_()
+            q_net[-1].bias.fill_(3.0)
+    assert behaviour.critic_action_spread(model, observations) == {"spread": 0.0, "q": 3.0}

@@ -66,6 +66,18 @@ METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
         "DBCSAC, the authors' update order, temperature loss and first-step burst",
         {"update_order": "sequential", "ent_coef_loss_on": "ent_coef", "initial_update_burst": 999},
     ),
+    # The same with the tanh on the latent that the paper's text describes and the authors' code leaves out: it bounds
+    # the latent the critic reads beside the action (the bisimulation loss scales an unbounded latent to reward units).
+    "dbcsac_authors_tanh": (
+        "DBCSAC",
+        "DBCSAC, the authors' code path, with the paper's tanh latent",
+        {
+            "update_order": "sequential",
+            "ent_coef_loss_on": "ent_coef",
+            "initial_update_burst": 999,
+            "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}},
+        },
+    ),
     "sac": ("EncoderSAC", "SAC (same encoder)", {}),
     "reconstruction": ("ReconstructionSAC", "reconstruction", {}),
     # The values of zoo_configs/dbcsac_robust.yml.
