@@ -133,6 +133,26 @@ def critic_action_spread(model, observations: np.ndarray, n_actions: int = 21) -
     return {"spread": float((q.max(1).values - q.min(1).values).median()), "q": float(q.max(1).values.median())}
 
 
+def critic_latent_scale(model, observations: np.ndarray) -> dict[str, float]:
+    """The scale of the latent the critic reads beside the action: the median over states of its L1 norm, the mean
+    over its dimensions of the spread (std) across states, and its largest magnitude. A tanh latent stays in [-1, 1]
+    per dimension; an unbounded one can grow until the one action input is a small part of what the critic sees.
+
+    :param model: a SAC-family model whose critic has a features extractor (the encoder)
+    :param observations: a batch of the env's observations
+    :return: ``l1``, ``dim_std`` and ``max_abs``
+    """
+    critic = model.critic
+    with th.no_grad():
+        obs, _ = model.policy.obs_to_tensor(observations)
+        z = critic.extract_features(obs, critic.features_extractor).float()
+    return {
+        "l1": float(z.abs().sum(1).median()),
+        "dim_std": float(z.std(0).mean()),
+        "max_abs": float(z.abs().max()),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("model", help="a run's model.zip")
@@ -169,9 +189,11 @@ def main() -> None:
                 f"{a['entropy_exact']:+.3f} with the exact one"
             )
             c = critic_action_spread(model, b["observations"])
+            z = critic_latent_scale(model, b["observations"])
             print(
                 f"  critic at these states: Q over 21 actions in [-1, 1] spreads by {c['spread']:.2f} "
-                f"(median over states) around a best Q of {c['q']:.1f}"
+                f"(median over states) around a best Q of {c['q']:.1f}; its latent: L1 norm {z['l1']:.1f} (median), "
+                f"std across states {z['dim_std']:.3f} per dimension (mean), largest |z| {z['max_abs']:.2f}"
             )
 
 

@@ -67,3 +67,20 @@ def test_the_critics_spread_over_actions_is_zero_for_a_critic_blind_to_actions(t
             q_net[-1].weight.zero_()
             q_net[-1].bias.fill_(3.0)
     assert behaviour.critic_action_spread(model, observations) == {"spread": 0.0, "q": 3.0}
+
+
+def test_the_latent_scale_of_a_tanh_latent_is_bounded_by_one_per_dimension(tmp_path):
+    behaviour = load_benchmark("cartpole_behaviour")
+    env = behaviour.make_dmc_env("cartpole", "swingup", seed=0, image_size=32, action_repeat=8, frame_stack=3)
+    observations = np.stack([env.reset(seed=seed)[0] for seed in range(4)])
+    for use_tanh in (False, True):
+        policy_kwargs = {"net_arch": [8], "features_extractor_kwargs": {"features_dim": 6, "use_tanh": use_tanh}}
+        model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs=policy_kwargs, seed=0)
+        with th.no_grad():  # LayerNorm's gain scaled up: an unbounded latent grows, a tanh one saturates at 1
+            model.critic.features_extractor.head[1].weight.fill_(10.0)
+        scale = behaviour.critic_latent_scale(model, observations)
+        with th.no_grad():
+            z = model.critic.extract_features(model.policy.obs_to_tensor(observations)[0], model.critic.features_extractor)
+        assert scale["l1"] == pytest.approx(float(z.abs().sum(1).median()), rel=1e-5)
+        assert scale["max_abs"] <= 1.0 if use_tanh else scale["max_abs"] > 5.0
+        assert scale["dim_std"] >= 0
