@@ -5,6 +5,7 @@ commands."""
 import base64
 import copy
 import hashlib
+import inspect
 import io
 import json
 import pickle
@@ -600,3 +601,22 @@ def test_commands_refuse_bad_input_with_one_line(run_folder, tmp_path, capsys, a
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and expected in err and err.startswith(f"sb3-dbc {args[0]}: error: ")
     assert not (tmp_path / "out").exists()
+
+
+def test_every_distractor_argument_of_make_dmc_env_is_on_the_model_card():
+    from sb3_dbc.envs.dmc import make_dmc_env
+    from sb3_dbc.sharing import export
+
+    # make_dmc_env's keywords that are not about the task, the pixels or the seed; its **distractor_options are the
+    # DistractorSpec fields.
+    not_distractors = {"domain", "task", "image_size", "frame_stack", "action_repeat", "camera_id", "seed"}
+    not_distractors |= {"render_quality", "from_pixels", "task_kwargs", "environment_kwargs", "render_mode", "proprio"}
+    parameters = inspect.signature(make_dmc_env).parameters
+    named = {name for name, p in parameters.items() if p.kind is not inspect.Parameter.VAR_KEYWORD}
+    missing = named - not_distractors - set(export.DISTRACTOR_SETTINGS)
+    assert not missing, missing
+    assert {"video_dir", "video_files", "video_count", "distractor_kwargs", "color_scale", "camera_dynamic"} <= set(
+        export.DISTRACTOR_SETTINGS
+    )
+    assert "video_cache_mb" not in export.DISTRACTOR_SETTINGS  # a memory budget, not a setting of the scene
+    assert len(set(export.DISTRACTOR_SETTINGS)) == len(export.DISTRACTOR_SETTINGS)

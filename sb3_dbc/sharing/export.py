@@ -17,6 +17,7 @@ import pickle
 import platform
 import shutil
 from collections.abc import Mapping, Sequence
+from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +31,8 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_dbc.baselines import BASELINES
 from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_int, check_number
 from sb3_dbc.dbc import DBCSAC
+from sb3_dbc.envs.distractor_registry import DistractorSpec
+from sb3_dbc.envs.scene_axes import SCENE_AXIS_ARGUMENTS
 from sb3_dbc.objective_sac import ObjectiveSAC
 from sb3_dbc.objective_sac.saving import SAVED_CLASS_KEY, read_saved_data
 from sb3_dbc.sharing.config import (
@@ -46,24 +49,16 @@ from sb3_dbc.sharing.config import (
 )
 from sb3_dbc.version import __version__
 
-#: ``make_dmc_env`` / ``make_highway_env`` arguments that set the distractor, shown on the model card.
+#: ``make_dmc_env``'s own arguments for the background; the other distractor settings are the fields of the specs
+#: it builds.
+BACKGROUND_ARGUMENTS = ("background", "floor_alpha", "background_dynamic", "difficulty")
+#: ``make_dmc_env`` / ``make_highway_env`` arguments that set the distractor, shown on the model card: the
+#: :class:`~sb3_dbc.envs.distractor_registry.DistractorSpec` fields (but its memory budget), the background
+#: arguments and the colour and camera axes (:data:`~sb3_dbc.envs.scene_axes.SCENE_AXIS_ARGUMENTS`).
 DISTRACTOR_SETTINGS = (
-    "distractor",
-    "distractor_kwargs",
-    "background",
-    "grayscale_background",
-    "floor_alpha",
-    "background_dynamic",
-    "video_dir",
-    "video_files",
-    "video_count",
-    "video_max_frames",
-    "color_scale",
-    "color_dynamic",
-    "color_floor",
-    "camera_scale",
-    "camera_dynamic",
-    "difficulty",
+    *(field.name for field in fields(DistractorSpec) if field.name != "video_cache_mb"),
+    *BACKGROUND_ARGUMENTS,
+    *SCENE_AXIS_ARGUMENTS,
 )
 #: Constructor arguments that belong to the run rather than to the trained agent: ``from_exported`` takes them anew.
 RUN_ARGUMENTS = (
