@@ -40,7 +40,7 @@ pytestmark = pytest.mark.usefixtures("single_thread")
 
 REPO = Path(__file__).resolve().parent.parent
 VARIANT_OPTIONS = ("bisim_distance", "latent_max_norm", "intrinsic_reward_coef")
-SAC_KEYS = {"critic_loss", "actor_loss", "ent_coef", "ent_coef_loss", "latent_norm", "learning_rate", "n_updates"}
+SAC_KEYS = {"critic_loss", "actor_loss", "entropy", "ent_coef", "ent_coef_loss", "latent_norm", "learning_rate", "n_updates"}
 
 
 class CaptureWriter(KVWriter):

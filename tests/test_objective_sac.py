@@ -278,6 +278,7 @@ def test_the_entropy_coefficient_loss_on_log_alpha_or_on_alpha(loss_on, monkeypa
     gap = 1.0 + model.target_entropy  # mean log_prob + target entropy = 0.0
     expected = -0.2 * gap if loss_on == "ent_coef" else -np.log(0.2) * gap
     assert float(metrics["ent_coef_loss"]) == pytest.approx(expected, abs=1e-6)
+    assert float(metrics["entropy"]) == pytest.approx(-1.0)  # the logged entropy: -mean(log_prob)
     # A zero gap: Adam's first step is lr * g / (|g| + eps) with g = 0, so alpha stays; with log_prob 2 it falls.
     assert float(model.log_ent_coef.detach()) == pytest.approx(before, abs=1e-9)
     log_prob = th.tensor([2.0, 2.0])
