@@ -113,40 +113,35 @@ def actor_saturation(model, observations: np.ndarray, samples: int = 64, seed: i
     }
 
 
-def critic_action_spread(model, observations: np.ndarray, n_actions: int = 21) -> dict[str, float]:
-    """How much the critic tells actions apart: at each state, the smaller of the twin Q values for ``n_actions``
-    actions evenly spaced over [-1, 1] (every dimension alike); the median over states of their spread (max - min)
-    and of their maximum (the scale to read the spread against).
+def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict[str, float]:
+    """What the critic reads and how much it tells actions apart, from one encoder pass over ``observations``.
 
-    :param model: a SAC-family model whose ``critic(obs, actions)`` gives the twin Q values
+    - ``spread`` and ``q``: at each state, the smaller of the twin Q values for ``n_actions`` actions evenly spaced
+      over [-1, 1] (every dimension alike); the median over states of their spread (max - min) and of their
+      maximum (the scale to read the spread against);
+    - ``l1``, ``dim_std``, ``max_abs``: the scale of the latent the critic reads beside the action: the median over
+      states of its L1 norm, the mean over its dimensions of the spread (std) across states, and its largest
+      magnitude. A tanh latent stays in [-1, 1] per dimension; an unbounded one can grow until the one action
+      input is a small part of what the critic sees.
+
+    :param model: a model of the package's SAC scaffold (its critic's features extractor is the encoder)
     :param observations: a batch of the env's observations
     :param n_actions: actions per state
-    :return: ``spread`` and ``q`` (medians over the states)
-    """
-    with th.no_grad():
-        obs, _ = model.policy.obs_to_tensor(observations)
-        n_states, action_dim = len(observations), model.action_space.shape[0]
-        grid = th.linspace(-1.0, 1.0, n_actions, device=obs.device)
-        actions = grid.repeat(n_states).unsqueeze(1).expand(-1, action_dim)  # state-major: n_actions per state
-        repeated = obs.repeat_interleave(n_actions, dim=0)
-        q = th.min(th.cat(model.critic(repeated, actions), dim=1), dim=1).values.float().reshape(n_states, n_actions)
-    return {"spread": float((q.max(1).values - q.min(1).values).median()), "q": float(q.max(1).values.median())}
-
-
-def critic_latent_scale(model, observations: np.ndarray) -> dict[str, float]:
-    """The scale of the latent the critic reads beside the action: the median over states of its L1 norm, the mean
-    over its dimensions of the spread (std) across states, and its largest magnitude. A tanh latent stays in [-1, 1]
-    per dimension; an unbounded one can grow until the one action input is a small part of what the critic sees.
-
-    :param model: a SAC-family model whose critic has a features extractor (the encoder)
-    :param observations: a batch of the env's observations
-    :return: ``l1``, ``dim_std`` and ``max_abs``
+    :return: ``spread``, ``q``, ``l1``, ``dim_std`` and ``max_abs``
     """
     critic = model.critic
     with th.no_grad():
         obs, _ = model.policy.obs_to_tensor(observations)
-        z = critic.extract_features(obs, critic.features_extractor).float()
+        z = critic.extract_features(obs, critic.features_extractor)
+        n_states, action_dim = len(observations), model.action_space.shape[0]
+        grid = th.linspace(-1.0, 1.0, n_actions, device=z.device, dtype=z.dtype)
+        actions = grid.repeat(n_states).unsqueeze(1).expand(-1, action_dim)  # state-major: n_actions per state
+        q_heads = model.policy.q_values(critic, z.repeat_interleave(n_actions, dim=0), actions)
+        q = q_heads.min(dim=1).values.float().reshape(n_states, n_actions)
+        z = z.float()
     return {
+        "spread": float((q.max(1).values - q.min(1).values).median()),
+        "q": float(q.max(1).values.median()),
         "l1": float(z.abs().sum(1).median()),
         "dim_std": float(z.std(0).mean()),
         "max_abs": float(z.abs().max()),
@@ -158,7 +153,9 @@ def main() -> None:
     parser.add_argument("model", help="a run's model.zip")
     parser.add_argument("--episodes", type=int, default=2)
     parser.add_argument("--seed", type=int, default=5000, help="the first episode's seed (fresh: not a training one)")
-    parser.add_argument("--actor", action="store_true", help="also the actor's saturation and entropy estimates")
+    parser.add_argument(
+        "--actor", action="store_true", help="also the actor's saturation and entropy estimates, and the critic's readout"
+    )
     args = parser.parse_args()
     th.set_num_threads(1)
     model = load_model(args.model)
@@ -188,12 +185,11 @@ def main() -> None:
                 f"entropy estimate -log pi {a['entropy_epsilon']:+.3f} with SB3's log-determinant, "
                 f"{a['entropy_exact']:+.3f} with the exact one"
             )
-            c = critic_action_spread(model, b["observations"])
-            z = critic_latent_scale(model, b["observations"])
+            c = critic_readout(model, b["observations"])
             print(
                 f"  critic at these states: Q over 21 actions in [-1, 1] spreads by {c['spread']:.2f} "
-                f"(median over states) around a best Q of {c['q']:.1f}; its latent: L1 norm {z['l1']:.1f} (median), "
-                f"std across states {z['dim_std']:.3f} per dimension (mean), largest |z| {z['max_abs']:.2f}"
+                f"(median over states) around a best Q of {c['q']:.1f}; its latent: L1 norm {c['l1']:.1f} (median), "
+                f"std across states {c['dim_std']:.3f} per dimension (mean), largest |z| {c['max_abs']:.2f}"
             )
 
 

@@ -51,7 +51,7 @@ def test_the_critics_spread_over_actions_is_zero_for_a_critic_blind_to_actions(t
     env = behaviour.make_dmc_env("cartpole", "swingup", seed=0, image_size=32, action_repeat=8, frame_stack=3)
     model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs={"net_arch": [8]}, seed=0)
     observations = np.stack([env.reset(seed=seed)[0] for seed in range(3)])
-    spread = behaviour.critic_action_spread(model, observations)
+    spread = behaviour.critic_readout(model, observations)
     # By hand, one state and one action at a time: the batched grid pairs each state with every action.
     by_hand = []
     with th.no_grad():
@@ -66,7 +66,8 @@ def test_the_critics_spread_over_actions_is_zero_for_a_critic_blind_to_actions(t
         for q_net in model.critic.q_networks:
             q_net[-1].weight.zero_()
             q_net[-1].bias.fill_(3.0)
-    assert behaviour.critic_action_spread(model, observations) == {"spread": 0.0, "q": 3.0}
+    blind = behaviour.critic_readout(model, observations)
+    assert (blind["spread"], blind["q"]) == (0.0, 3.0)
 
 
 def test_the_latent_scale_of_a_tanh_latent_is_bounded_by_one_per_dimension(tmp_path):
@@ -78,7 +79,7 @@ def test_the_latent_scale_of_a_tanh_latent_is_bounded_by_one_per_dimension(tmp_p
         model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs=policy_kwargs, seed=0)
         with th.no_grad():  # LayerNorm's gain scaled up: an unbounded latent grows, a tanh one saturates at 1
             model.critic.features_extractor.head[1].weight.fill_(10.0)
-        scale = behaviour.critic_latent_scale(model, observations)
+        scale = behaviour.critic_readout(model, observations)
         with th.no_grad():
             z = model.critic.extract_features(model.policy.obs_to_tensor(observations)[0], model.critic.features_extractor)
         assert scale["l1"] == pytest.approx(float(z.abs().sum(1).median()), rel=1e-5)

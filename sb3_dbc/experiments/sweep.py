@@ -55,28 +55,31 @@ DRQ_KWARGS: dict[str, Any] = {
     "ent_coef_loss_on": "ent_coef",
 }
 
+#: The DBC authors' code path over DBCSAC's defaults: their update order (every loss at the parameters their code
+#: uses: three conv passes per batch), their temperature loss on alpha and their burst of updates at the first learning
+#: step (with learning_starts 1000).
+DBC_AUTHORS_KWARGS: dict[str, Any] = {
+    "update_order": "sequential",
+    "ent_coef_loss_on": "ent_coef",
+    "initial_update_burst": 999,
+}
+
 #: Each method: (class name in :mod:`sb3_dbc`, label, constructor arguments beyond the class's defaults). The
 #: ``dbcsac_*`` variants beyond the robust guards and bf16 are the ablations of ``benchmarks/invariance_study.py``.
 METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
     "dbcsac": ("DBCSAC", "DBCSAC", {}),
-    # The DBC authors' code path: every loss at the parameters their code uses (three conv passes per batch), their
-    # temperature loss on alpha and their burst of updates at the first learning step (with learning_starts 1000).
+    # The DBC authors' code path (DBC_AUTHORS_KWARGS).
     "dbcsac_authors": (
         "DBCSAC",
         "DBCSAC, the authors' update order, temperature loss and first-step burst",
-        {"update_order": "sequential", "ent_coef_loss_on": "ent_coef", "initial_update_burst": 999},
+        DBC_AUTHORS_KWARGS,
     ),
     # The same with the tanh on the latent that the paper's text describes and the authors' code leaves out: it bounds
     # the latent the critic reads beside the action (the bisimulation loss scales an unbounded latent to reward units).
     "dbcsac_authors_tanh": (
         "DBCSAC",
         "DBCSAC, the authors' code path, with the paper's tanh latent",
-        {
-            "update_order": "sequential",
-            "ent_coef_loss_on": "ent_coef",
-            "initial_update_burst": 999,
-            "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}},
-        },
+        {**DBC_AUTHORS_KWARGS, "policy_kwargs": {"features_extractor_kwargs": {"use_tanh": True}}},
     ),
     "sac": ("EncoderSAC", "SAC (same encoder)", {}),
     "reconstruction": ("ReconstructionSAC", "reconstruction", {}),
