@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
+from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along, ratio_and_sem
 from sb3_dbc.envs import distractors
 from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
 from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
@@ -278,6 +278,35 @@ def _variant(result: dict[str, Any]) -> dict[str, Any]:
     return {"method": spec["method"], "image_size": spec["env_kwargs"]["image_size"], "precision": precision_of(spec)}
 
 
+def kept_table(task_rows: list[dict[str, Any]]) -> list[str]:
+    """The return kept when trained with natural video: the runs trained with it over the same method's runs at the
+    same image size and precision trained without (mean ± SE by the delta method, :func:`ratio_and_sem`), for every
+    variant that has both; ``[]`` when none has."""
+    lines = []
+    for method, size, precision in _variants(task_rows):
+        variant = {"method": method, "image_size": size, "precision": precision}
+        clean = [row["final_return"] for row in _group(task_rows, setting="none", **variant)]
+        video = [row["final_return"] for row in _group(task_rows, setting="video", **variant)]
+        if not clean or not video:
+            continue
+        kept, kept_sem = ratio_and_sem(video, clean)
+        lines.append(
+            f"| {method_label(method, precision)} | {size} | {len(clean)} / {len(video)} | "
+            f"{format_mean_sem(*mean_and_sem(clean))} | {format_mean_sem(*mean_and_sem(video))} | "
+            f"{format_mean_sem(kept, kept_sem, '.2f')} |"
+        )
+    if not lines:
+        return []
+    header = [
+        f"Return kept when trained with {SETTING_LABELS['video']}: that return over the same method's return without "
+        "distractor at the same image size (SE by the delta method):",
+        "",
+        "| method | px | seeds (none / video) | no distractor | natural video | kept |",
+        "|---|---|---|---|---|---|",
+    ]
+    return [*header, *lines, ""]
+
+
 def summarize(results: list[dict[str, Any]], args: argparse.Namespace) -> str:
     rows = summary_rows(results)
     lines = []
@@ -341,6 +370,7 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace) -> str:
                 label = method_label(method, precision)
                 lines.append(f"| {label} | {size} | {len(chosen)} | " + " | ".join(cells + kept) + " |")
             lines.append("")
+        lines += kept_table(task_rows)
         published_curve = DRQ_PUBLISHED_CURVE.get(task)
         curves = [result for result in results if task_of(result) == task and result.get("curve")]
         if published_curve and curves:

@@ -239,11 +239,51 @@ def test_a_timing_child_takes_one_allocator():
 def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
     folder = tmp_path / "run"
     handle = sweep.lock_run_folder(folder)
-    with pytest.raises(RuntimeError, match=rf"{folder} is being trained by another process \(pid {os.getpid()} on "):
+    with pytest.raises(sweep.RunFolderBusy, match=rf"{folder} is being trained by another process \(pid {os.getpid()} on "):
         sweep.lock_run_folder(folder)
     sweep.unlock_run_folder(handle)
     assert not (folder / sweep.LOCK_FILE).exists()
     sweep.unlock_run_folder(sweep.lock_run_folder(folder))  # free again
+
+
+def finish_seed_0_then_run(spec: RunSpec) -> dict:
+    """Stands in for another process that finishes seed 0's run while this sweep trains seed 1."""
+    if spec.seed == 1:
+        fake_run(RunSpec(**{**sweep.asdict(spec), "seed": 0, "folder": str(Path(spec.folder).parent / "dbcsac_seed0")}))
+    return fake_run(spec)
+
+
+def test_a_sweep_leaves_a_run_another_process_trains_to_it_and_takes_the_next(tmp_path, capsys):
+    first, second = specs_in(tmp_path)
+    other_process = sweep.lock_run_folder(first.folder)  # another sweep training seed 0
+    try:
+        results = run_sweep([first, second], workers=1, report=report, run=fake_run)
+        printed = capsys.readouterr().out
+        assert [result["final_return"] for result in results] == [1.0]  # seed 0 is not here: it is not finished
+        assert not (Path(first.folder) / "ran").exists() and (Path(second.folder) / "ran").exists()
+        assert f"[busy] {first.folder}: trained by pid {os.getpid()} on " in printed
+        assert f"1 runs left to the processes training them: {first.folder}" in printed
+        assert "for 1 new runs" in printed
+        # If it finishes while this sweep trains the others, the sweep ends with its result too.
+        (Path(second.folder) / "result.json").unlink()
+        results = run_sweep([first, second], workers=1, report=report, run=finish_seed_0_then_run)
+        assert [result["final_return"] for result in results] == [0.0, 1.0]
+        assert "[stored] seed 0: 0.0 (by another process)" in capsys.readouterr().out
+    finally:
+        sweep.unlock_run_folder(other_process)
+
+
+def test_a_run_finished_by_another_process_is_not_trained_again(tmp_path):
+    first, _ = specs_in(tmp_path)
+    assert sweep.run_locked(fake_run, first)["final_return"] == 0.0
+    # The sweep found no result when it started; another process wrote it before this worker took the run.
+    assert sweep.run_locked(refuse_to_run, first)["final_return"] == 0.0
+    handle = sweep.lock_run_folder(first.folder)
+    try:
+        left = sweep.run_locked(refuse_to_run, first)
+        assert left == sweep.LeftToAnotherProcess(first.folder, f"pid {os.getpid()} on {os.uname().nodename}")
+    finally:
+        sweep.unlock_run_folder(handle)
 
 
 ORPHAN_SWEEP = """

@@ -208,3 +208,23 @@ def test_the_published_seed_range_brackets_the_published_mean_curve():
         ranges = planet.DRQ_PUBLISHED_RANGE[task]
         assert list(ranges) == list(curve)
         assert all(ranges[steps][0] <= mean <= ranges[steps][1] for steps, mean in curve.items())
+
+
+def test_summary_gives_the_return_kept_under_natural_video_per_method_and_image_size():
+    args = _args(settings=["none", "video"], methods=["sac", "drq"], image_size=64)
+    finals = {("none", 0): 400.0, ("none", 1): 600.0, ("video", 0): 200.0, ("video", 1): 300.0}
+    results = [
+        _fake_result(spec, finals[planet.setting_of({"spec": asdict(spec)}), spec.seed], 0.0)
+        for spec in planet.make_specs(args)
+        # DrQ without its natural-video runs: no row of its own in the table.
+        if not (spec.method == "drq" and spec.env_kwargs["distractor"] == "video")
+    ]
+    text = planet.summarize(results, args)
+    # sac: 500 ± 100 clean, 250 ± 50 video; kept 0.5, SE sqrt(50^2/500^2 + 250^2 * 100^2/500^4) = sqrt(0.02) = 0.14.
+    label = planet.method_label("sac", "bf16")
+    assert f"| {label} | 64 | 2 / 2 | 500.0 ± 100.0 | 250.0 ± 50.0 | 0.50 ± 0.14 |" in text
+    kept_rows = [line for line in text.splitlines() if line.startswith("| ") and " 2 / " in line]
+    assert len(kept_rows) == 1
+    # Without natural-video runs there is no table.
+    clean_only = [result for result in results if planet.setting_of(result) == "none"]
+    assert "Return kept when trained with" not in planet.summarize(clean_only, args)

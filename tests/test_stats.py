@@ -5,7 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from sb3_dbc.common.stats import NOT_AVAILABLE, format_mean_sem, format_sem, mean_and_sem, mean_and_sem_along
+from sb3_dbc.common.stats import (
+    NOT_AVAILABLE,
+    format_mean_sem,
+    format_sem,
+    mean_and_sem,
+    mean_and_sem_along,
+    ratio_and_sem,
+)
 
 
 def test_mean_and_sem_of_one_to_four():
@@ -43,3 +50,21 @@ def test_mean_and_sem_along_the_runs_axis():
 def test_format_mean_sem():
     assert format_mean_sem(2.5, 0.6455, ".3f") == "2.500 ± 0.645"
     assert format_mean_sem(12.0, 1.25, ".1f", separator=" +- ") == "12.0 +- 1.2"
+
+
+def test_ratio_and_sem_by_the_delta_method():
+    # [1, 3]: mean 2, sem 1; [3, 5]: mean 4, sem 1. Ratio 0.5; sem = sqrt(1/16 + 4 * 1/256) = sqrt(0.078125).
+    ratio, sem = ratio_and_sem([1, 3], [3, 5])
+    assert ratio == 0.5
+    assert math.isclose(sem, 0.279508, rel_tol=1e-5)
+    # A numerator of mean 0 still has a spread: sem = se_a / b = 1 / 4.
+    assert ratio_and_sem([-1, 1], [3, 5]) == (0.0, 0.25)
+
+
+def test_ratio_and_sem_with_a_single_run_or_a_zero_denominator():
+    ratio, sem = ratio_and_sem([2.0], [3, 5])
+    assert ratio == 0.5 and math.isnan(sem)
+    with pytest.raises(ValueError, match=r"denominator's mean is 0 \(values \[-1.0, 1.0\]\)"):
+        ratio_and_sem([1, 2], [-1.0, 1.0])
+    with pytest.raises(ValueError, match="at least one value"):
+        ratio_and_sem([], [1.0])

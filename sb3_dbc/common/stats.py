@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["NOT_AVAILABLE", "format_mean_sem", "format_sem", "mean_and_sem", "mean_and_sem_along"]
+__all__ = ["NOT_AVAILABLE", "format_mean_sem", "format_sem", "mean_and_sem", "mean_and_sem_along", "ratio_and_sem"]
 
 #: How an undefined standard error (a single run) is displayed.
 NOT_AVAILABLE = "n/a"
@@ -50,6 +50,25 @@ def mean_and_sem_along(values: np.ndarray, axis: int = 0) -> tuple[np.ndarray, n
     if n == 1:
         return mean, np.full_like(mean, math.nan)
     return mean, array.std(axis=axis, ddof=1) / math.sqrt(n)
+
+
+def ratio_and_sem(numerator: Sequence[float] | np.ndarray, denominator: Sequence[float] | np.ndarray) -> tuple[float, float]:
+    """The ratio of two means over independent runs (e.g. the return kept under a distractor: the runs trained with
+    it over the runs trained without) and its standard error by the delta method,
+    ``sqrt(se_a**2 / b**2 + a**2 * se_b**2 / b**4)`` for the means ``a``, ``b`` and their standard errors.
+
+    :param numerator: one value per run of the numerator (at least one).
+    :param denominator: one value per run of the denominator (at least one); its mean must not be 0.
+    :return: ``(ratio, sem)``; ``sem`` is ``nan`` when either side has a single run.
+    :raises ValueError: either side is empty, or the denominator's mean is 0 (the ratio is undefined).
+    """
+    top, top_sem = mean_and_sem(numerator)
+    bottom, bottom_sem = mean_and_sem(denominator)
+    if bottom == 0:
+        values = [float(value) for value in np.ravel(denominator)]
+        raise ValueError(f"ratio_and_sem: the denominator's mean is 0 (values {values}), no ratio")
+    sem = math.sqrt(top_sem**2 / bottom**2 + top**2 * bottom_sem**2 / bottom**4)
+    return top / bottom, sem
 
 
 def format_sem(sem: float, spec: str = ".1f") -> str:

@@ -589,12 +589,28 @@ def restore_published(specs: Sequence[Any], published: str | os.PathLike, name: 
 LOCK_FILE = ".training.lock"
 
 
+class RunFolderBusy(RuntimeError):
+    """Another process holds a run folder's lock (:func:`lock_run_folder`): it is training that run."""
+
+
+@dataclass(frozen=True)
+class LeftToAnotherProcess:
+    """What a local sweep's worker returns for a run that another process is training (:func:`run_locked`).
+
+    :param folder: the run's folder.
+    :param holder: who holds its lock (``"pid 123 on host"``).
+    """
+
+    folder: str
+    holder: str
+
+
 def lock_run_folder(folder: str | Path) -> Any:
     """Lock ``folder`` for this process's training (an exclusive ``flock`` on ``<folder>/.training.lock``, which the
     kernel releases when the process ends, however it ends). Without ``fcntl`` (Windows) nothing is locked.
 
     :return: the open lock file: keep it open while training, then :func:`unlock_run_folder`.
-    :raises RuntimeError: if another process holds the lock (the message names the folder and that process).
+    :raises RunFolderBusy: if another process holds the lock (the message names the folder and that process).
     """
     try:
         import fcntl
@@ -609,7 +625,7 @@ def lock_run_folder(folder: str | Path) -> Any:
         handle.seek(0)
         holder = handle.read().strip() or "a process"
         handle.close()
-        raise RuntimeError(
+        raise RunFolderBusy(
             f"{folder} is being trained by another process ({holder}): stop it or let it finish before training this "
             "run again (two trainers would write over each other's checkpoints and learning curve)"
         ) from None
@@ -628,13 +644,20 @@ def unlock_run_folder(handle: Any) -> None:
     handle.close()
 
 
-def run_locked(run: Callable[[Any], dict[str, Any]], spec: Any) -> dict[str, Any]:
+def run_locked(run: Callable[[Any], dict[str, Any]], spec: Any) -> dict[str, Any] | LeftToAnotherProcess:
     """``run(spec)`` holding the lock of the spec's folder (:func:`lock_run_folder`), as the local sweep's workers
-    call it: a second trainer of the same run (a sweep started twice, or a worker left over from a killed sweep) is
-    refused instead of writing into the run's folder too."""
-    handle = lock_run_folder(spec.folder)
+    call it. A run that another process is training (a second sweep over the same grid, or a worker left over from a
+    killed sweep) is left to it: the result is :class:`LeftToAnotherProcess` instead of a second trainer writing into
+    the run's folder. A run that another process finished since the sweep started is not trained again: its stored
+    result is returned."""
     try:
-        return run(spec)
+        handle = lock_run_folder(spec.folder)
+    except RunFolderBusy:
+        holder = (Path(spec.folder) / LOCK_FILE).read_text().strip() if (Path(spec.folder) / LOCK_FILE).exists() else ""
+        return LeftToAnotherProcess(str(spec.folder), holder or "another process")
+    try:
+        stored = load_result(spec)
+        return stored if stored is not None else run(spec)
     finally:
         unlock_run_folder(handle)
 
@@ -680,7 +703,9 @@ def run_sweep(
         whose ``cpus_per_run`` sets them.
     :param ray: run on Ray with these options instead of local processes (``workers`` is then ignored: use
         ``ray.max_concurrent``).
-    :return: the results in the order of ``specs``.
+    :return: the results in the order of ``specs``. Locally, a run that another process is training (a second sweep
+        over the same grid: several sweeps share a grid, each training the runs no other holds) is left to it and
+        missing here unless it finished before this sweep ended; the sweep prints which runs it left.
     :raises RuntimeError: with ``ray``, after every other run finished: the runs that failed.
     """
     workers = check_int("workers", workers, minimum=1)
@@ -716,13 +741,27 @@ def run_sweep(
             max_workers=workers, mp_context=context, initializer=exit_with_the_sweep, initargs=(os.getpid(),)
         ) as pool:
             futures = {pool.submit(run_locked, run, spec): spec for spec in todo}
+            left: list[Any] = []
             for future in as_completed(futures):
                 result = future.result()
-                results[futures[future].folder] = result
                 elapsed = (time.perf_counter() - start) / 60
+                if isinstance(result, LeftToAnotherProcess):
+                    left.append(futures[future])
+                    print(f"[{elapsed:5.1f} min] [busy] {result.folder}: trained by {result.holder}, left to it", flush=True)
+                    continue
+                results[futures[future].folder] = result
                 print(f"[{elapsed:5.1f} min] {report(result)} ({result['seconds'] / 60:.1f} min)", flush=True)
+        for spec in left:  # finished by their process in the meantime?
+            stored = load_result(spec)
+            if stored is not None:
+                results[spec.folder] = stored
+                print(f"[stored] {report(stored)} (by another process)", flush=True)
+        unfinished = [spec.folder for spec in left if spec.folder not in results]
+        if unfinished:
+            print(f"{len(unfinished)} runs left to the processes training them: {', '.join(unfinished)}", flush=True)
+        todo = [spec for spec in todo if spec not in left]
     print(f"sweep wall time: {(time.perf_counter() - start) / 60:.1f} min for {len(todo)} new runs", flush=True)
-    return [results[spec.folder] for spec in specs]
+    return [results[spec.folder] for spec in specs if spec.folder in results]
 
 
 def describe_machine() -> str:
