@@ -3,6 +3,7 @@
 import argparse
 import json
 import os
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -241,6 +242,11 @@ def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
     handle = sweep.lock_run_folder(folder)
     with pytest.raises(sweep.RunFolderBusy, match=rf"{folder} is being trained by another process \(pid {os.getpid()} on "):
         sweep.lock_run_folder(folder)
+    with pytest.raises(sweep.RunFolderBusy) as caught:
+        sweep.lock_run_folder(folder)
+    busy = caught.value
+    assert (busy.folder, busy.holder) == (str(folder), f"pid {os.getpid()} on {os.uname().nodename}")
+    assert str(pickle.loads(pickle.dumps(busy))) == str(busy)  # a worker's exception reaches its sweep
     sweep.unlock_run_folder(handle)
     assert not (folder / sweep.LOCK_FILE).exists()
     sweep.unlock_run_folder(sweep.lock_run_folder(folder))  # free again

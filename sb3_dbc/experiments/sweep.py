@@ -590,7 +590,21 @@ LOCK_FILE = ".training.lock"
 
 
 class RunFolderBusy(RuntimeError):
-    """Another process holds a run folder's lock (:func:`lock_run_folder`): it is training that run."""
+    """Another process holds a run folder's lock (:func:`lock_run_folder`): it is training that run.
+
+    :param folder: the run's folder.
+    :param holder: who holds the lock, as its lock file says (``"pid 123 on host"``).
+    """
+
+    def __init__(self, folder: str | Path, holder: str) -> None:
+        super().__init__(
+            f"{folder} is being trained by another process ({holder}): stop it or let it finish before training this "
+            "run again (two trainers would write over each other's checkpoints and learning curve)"
+        )
+        self.folder, self.holder = str(folder), holder
+
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:  # picklable across processes despite its own arguments
+        return type(self), (self.folder, self.holder)
 
 
 @dataclass(frozen=True)
@@ -625,10 +639,7 @@ def lock_run_folder(folder: str | Path) -> Any:
         handle.seek(0)
         holder = handle.read().strip() or "a process"
         handle.close()
-        raise RunFolderBusy(
-            f"{folder} is being trained by another process ({holder}): stop it or let it finish before training this "
-            "run again (two trainers would write over each other's checkpoints and learning curve)"
-        ) from None
+        raise RunFolderBusy(folder, holder) from None
     handle.seek(0)
     handle.truncate()
     handle.write(f"pid {os.getpid()} on {platform.node()}")
@@ -652,9 +663,8 @@ def run_locked(run: Callable[[Any], dict[str, Any]], spec: Any) -> dict[str, Any
     result is returned."""
     try:
         handle = lock_run_folder(spec.folder)
-    except RunFolderBusy:
-        holder = (Path(spec.folder) / LOCK_FILE).read_text().strip() if (Path(spec.folder) / LOCK_FILE).exists() else ""
-        return LeftToAnotherProcess(str(spec.folder), holder or "another process")
+    except RunFolderBusy as busy:
+        return LeftToAnotherProcess(busy.folder, busy.holder)
     try:
         stored = load_result(spec)
         return stored if stored is not None else run(spec)
