@@ -122,12 +122,16 @@ def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict
     - ``l1``, ``dim_std``, ``max_abs``: the scale of the latent the critic reads beside the action: the median over
       states of its L1 norm, the mean over its dimensions of the spread (std) across states, and its largest
       magnitude. A tanh latent stays in [-1, 1] per dimension; an unbounded one can grow until the one action
-      input is a small part of what the critic sees.
+      input is a small part of what the critic sees;
+    - ``action_share``: that part, measured where the critic first combines the two: of the variance of the first
+      Linear layer's pre-activations (summed over its units, averaged over the Q heads) over these states and
+      actions drawn uniformly from [-1, 1], the share that comes from the action, ``sum(W_a**2) / 3`` against the
+      latent's ``sum(Var_states(W_z z))``. 1: the first layer sees only the action; 0: only the state.
 
     :param model: a model of the package's SAC scaffold (its critic's features extractor is the encoder)
     :param observations: a batch of the env's observations
     :param n_actions: actions per state
-    :return: ``spread``, ``q``, ``l1``, ``dim_std`` and ``max_abs``
+    :return: ``spread``, ``q``, ``l1``, ``dim_std``, ``max_abs`` and ``action_share``
     """
     critic = model.critic
     with th.no_grad():
@@ -139,12 +143,20 @@ def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict
         q_heads = model.policy.q_values(critic, z.repeat_interleave(n_actions, dim=0), actions)
         q = q_heads.min(dim=1).values.float().reshape(n_states, n_actions)
         z = z.float()
+        shares = []
+        for q_net in critic.q_networks:
+            first = next(layer for layer in q_net if isinstance(layer, th.nn.Linear))
+            weight = first.weight.float()
+            latent_variance = (z @ weight[:, : z.shape[1]].T).var(0, unbiased=False).sum()
+            action_variance = weight[:, z.shape[1] :].pow(2).sum() / 3  # a uniform on [-1, 1] has variance 1/3
+            shares.append(float(action_variance / (action_variance + latent_variance)))
     return {
         "spread": float((q.max(1).values - q.min(1).values).median()),
         "q": float(q.max(1).values.median()),
         "l1": float(z.abs().sum(1).median()),
         "dim_std": float(z.std(0).mean()),
         "max_abs": float(z.abs().max()),
+        "action_share": float(np.mean(shares)),
     }
 
 
@@ -189,7 +201,8 @@ def main() -> None:
             print(
                 f"  critic at these states: Q over 21 actions in [-1, 1] spreads by {c['spread']:.2f} "
                 f"(median over states) around a best Q of {c['q']:.1f}; its latent: L1 norm {c['l1']:.1f} (median), "
-                f"std across states {c['dim_std']:.3f} per dimension (mean), largest |z| {c['max_abs']:.2f}"
+                f"std across states {c['dim_std']:.3f} per dimension (mean), largest |z| {c['max_abs']:.2f}; "
+                f"the action's share of its first layer's input variance {c['action_share']:.2%}"
             )
 
 

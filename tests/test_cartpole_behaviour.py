@@ -85,3 +85,25 @@ def test_the_latent_scale_of_a_tanh_latent_is_bounded_by_one_per_dimension(tmp_p
         assert scale["l1"] == pytest.approx(float(z.abs().sum(1).median()), rel=1e-5)
         assert scale["max_abs"] <= 1.0 if use_tanh else scale["max_abs"] > 5.0
         assert scale["dim_std"] >= 0
+
+
+def test_the_action_share_of_the_critic_s_first_layer_by_hand():
+    behaviour = load_benchmark("cartpole_behaviour")
+    env = behaviour.make_dmc_env("cartpole", "swingup", seed=0, image_size=32, action_repeat=8, frame_stack=3)
+    observations = np.stack([env.reset(seed=seed)[0] for seed in range(4)])
+    policy_kwargs = {"net_arch": [3], "features_extractor_kwargs": {"features_dim": 2}}
+    model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs=policy_kwargs, seed=0)
+    with th.no_grad():
+        z = model.critic.extract_features(model.policy.obs_to_tensor(observations)[0], model.critic.features_extractor)
+        # Units: z_0 + 2 a, 0, 3 a. Latent variance: Var(z_0); action variance: (4 + 9) / 3.
+        weight = th.tensor([[1.0, 0.0, 2.0], [0.0, 0.0, 0.0], [0.0, 0.0, 3.0]])
+        for q_net in model.critic.q_networks:
+            q_net[0].weight.copy_(weight)
+    latent_variance = float(z[:, 0].var(unbiased=False))
+    assert latent_variance > 0
+    expected = (13 / 3) / (13 / 3 + latent_variance)
+    assert behaviour.critic_readout(model, observations)["action_share"] == pytest.approx(expected, rel=1e-5)
+    with th.no_grad():  # no weight on the action: the first layer sees only the state
+        for q_net in model.critic.q_networks:
+            q_net[0].weight[:, 2] = 0.0
+    assert behaviour.critic_readout(model, observations)["action_share"] == 0.0
