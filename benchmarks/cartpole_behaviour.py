@@ -126,12 +126,14 @@ def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict
     - ``action_share``: that part, measured where the critic first combines the two: of the variance of the first
       Linear layer's pre-activations (summed over its units, averaged over the Q heads) over these states and
       actions drawn uniformly from [-1, 1], the share that comes from the action, ``sum(W_a**2) / 3`` against the
-      latent's ``sum(Var_states(W_z z))``. 1: the first layer sees only the action; 0: only the state.
+      latent's ``sum(Var_states(W_z z))``. 1: the first layer sees only the action; 0: only the state;
+    - ``layer_norm_gain``: where the latent's scale comes from: the mean ``|weight|`` of the LayerNorm in the
+      critic's encoder (1 at initialisation; ``nan`` without one).
 
     :param model: a model of the package's SAC scaffold (its critic's features extractor is the encoder)
     :param observations: a batch of the env's observations
     :param n_actions: actions per state
-    :return: ``spread``, ``q``, ``l1``, ``dim_std``, ``max_abs`` and ``action_share``
+    :return: ``spread``, ``q``, ``l1``, ``dim_std``, ``max_abs``, ``action_share`` and ``layer_norm_gain``
     """
     critic = model.critic
     with th.no_grad():
@@ -150,6 +152,8 @@ def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict
             latent_variance = (z @ weight[:, : z.shape[1]].T).var(0, unbiased=False).sum()
             action_variance = weight[:, z.shape[1] :].pow(2).sum() / 3  # a uniform on [-1, 1] has variance 1/3
             shares.append(float(action_variance / (action_variance + latent_variance)))
+        norms = [layer for layer in critic.features_extractor.modules() if isinstance(layer, th.nn.LayerNorm)]
+        gains = [float(layer.weight.abs().mean()) for layer in norms if layer.weight is not None]
     return {
         "spread": float((q.max(1).values - q.min(1).values).median()),
         "q": float(q.max(1).values.median()),
@@ -157,6 +161,7 @@ def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict
         "dim_std": float(z.std(0).mean()),
         "max_abs": float(z.abs().max()),
         "action_share": float(np.mean(shares)),
+        "layer_norm_gain": float(np.mean(gains)) if gains else float("nan"),
     }
 
 
@@ -202,7 +207,8 @@ def main() -> None:
                 f"  critic at these states: Q over 21 actions in [-1, 1] spreads by {c['spread']:.2f} "
                 f"(median over states) around a best Q of {c['q']:.1f}; its latent: L1 norm {c['l1']:.1f} (median), "
                 f"std across states {c['dim_std']:.3f} per dimension (mean), largest |z| {c['max_abs']:.2f}; "
-                f"the action's share of its first layer's input variance {c['action_share']:.2%}"
+                f"its encoder's LayerNorm gain {c['layer_norm_gain']:.2f} (mean |w|, 1 at the start); the action's share "
+                f"of its first layer's input variance {c['action_share']:.2%}"
             )
 
 

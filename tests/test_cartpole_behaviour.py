@@ -84,6 +84,7 @@ def test_the_latent_scale_of_a_tanh_latent_is_bounded_by_one_per_dimension(tmp_p
             z = model.critic.extract_features(model.policy.obs_to_tensor(observations)[0], model.critic.features_extractor)
         assert scale["l1"] == pytest.approx(float(z.abs().sum(1).median()), rel=1e-5)
         assert scale["max_abs"] <= 1.0 if use_tanh else scale["max_abs"] > 5.0
+        assert scale["layer_norm_gain"] == pytest.approx(10.0)
         assert scale["dim_std"] >= 0
 
 
