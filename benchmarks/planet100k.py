@@ -366,6 +366,7 @@ def summarize(results: list[dict[str, Any]], args: argparse.Namespace) -> str:
                 for key in zero_shot_keys:
                     values = [row[key] for row in chosen]
                     cells.append(format_mean_sem(*mean_and_sem(values)))
+                    # No SE: the same models clean and zero-shot are paired, not the independent runs of ratio_and_sem.
                     kept.append(f"{np.mean(values) / np.mean(base):.2f}" if np.mean(base) > 0 else "n/a")
                 label = method_label(method, precision)
                 lines.append(f"| {label} | {size} | {len(chosen)} | " + " | ".join(cells + kept) + " |")
