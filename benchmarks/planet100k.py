@@ -41,7 +41,9 @@ learning curves.
 
 Run: ``python benchmarks/planet100k.py`` (cartpole-swingup, no distractor, DrQ and DBCSAC, 3 seeds, 2 runs at a time
 with one torch thread each); ``--settings video --methods drq sac dbcsac dbcsac_c05_shift`` for the natural-video
-step; ``--summary-only`` to rebuild the summary; ``--quick`` for a smoke run (32 px, a few hundred steps); ``--ray [ADDRESS]``
+step; ``--image-size 64`` for smaller images, ``--image-size 84 64`` for one grid and one summary over both sizes
+(the summary holds only the grid's runs, so publish with every size that has runs); ``--summary-only`` to rebuild
+the summary; ``--quick`` for a smoke run (32 px, a few hundred steps); ``--ray [ADDRESS]``
 to run the cells as Ray tasks (a local Ray, or a cluster: ``docs/sweeps.md``). On a GPU machine (the runs train on
 the GPU, SB3's ``device="auto"``; rendering stays on the CPU): ``--methods drq_paper --precision float32 --workers 3
 --threads 4``.
@@ -50,6 +52,7 @@ the GPU, SB3's ``device="auto"``; rendering stays on the CPU): ``--methods drq_p
 from __future__ import annotations
 
 import argparse
+import itertools
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -186,8 +189,8 @@ def make_specs(args: argparse.Namespace) -> list[RunSpec]:
         domain, name, repeat = TASKS[task]
         steps = args.env_steps // repeat
         eval_freq = max(1, args.eval_every // repeat)
-        for setting in args.settings:
-            env_kwargs = {"image_size": args.image_size, "action_repeat": repeat, "frame_stack": 3, **SETTINGS[setting]}
+        for size, setting in itertools.product(args.image_sizes, args.settings):
+            env_kwargs = {"image_size": size, "action_repeat": repeat, "frame_stack": 3, **SETTINGS[setting]}
             if args.quick:
                 env_kwargs["render_quality"] = "fast"
             for method in args.methods:
@@ -443,7 +446,14 @@ def main() -> None:
     parser.add_argument("--settings", nargs="+", default=["none"], choices=list(SETTINGS))
     parser.add_argument("--methods", nargs="+", default=["drq", "dbcsac"], choices=list(METHOD_CHOICES))
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
-    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument(
+        "--image-size",
+        dest="image_sizes",
+        type=int,
+        nargs="+",
+        default=[84],
+        help="square image sizes in pixels (84); several give one grid and one summary over all of them",
+    )
     parser.add_argument("--env-steps", type=int, default=ENV_STEPS, help=f"environment steps per run ({ENV_STEPS})")
     parser.add_argument("--eval-every", type=int, default=EVAL_EVERY_ENV_STEPS, help="environment steps between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=EVAL_EPISODES)
@@ -452,7 +462,7 @@ def main() -> None:
     add_sweep_arguments(parser, output=OUTPUT, published=PUBLISHED, threads=1)
     args = parser.parse_args()
     if args.quick:
-        args.seeds, args.image_size, args.env_steps, args.eval_every, args.eval_episodes = args.seeds[:1], 32, 1600, 800, 1
+        args.seeds, args.image_sizes, args.env_steps, args.eval_every, args.eval_episodes = args.seeds[:1], [32], 1600, 800, 1
         args.output = str(Path(args.output) / "quick")
     output = Path(args.output)
     prepare_run_process()

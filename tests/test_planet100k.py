@@ -113,7 +113,7 @@ def _args(**overrides) -> argparse.Namespace:
         settings=["none"],
         methods=["drq", "dbcsac"],
         seeds=[0, 1],
-        image_size=84,
+        image_sizes=[84],
         env_steps=100_000,
         eval_every=10_000,
         eval_episodes=10,
@@ -136,6 +136,18 @@ def test_specs_follow_the_benchmark_protocol():
     assert Path(spec.folder).name == "cartpole-swingup_none_drq_s0_84px_100000"
     video = planet.make_specs(_args(settings=["video"], methods=["sac"], seeds=[0]))[0]
     assert video.env_kwargs["distractor"] == "video" and video.zero_shot == {}
+
+
+def test_several_image_sizes_make_one_grid():
+    specs = planet.make_specs(_args(image_sizes=[84, 64], settings=["none", "video"], methods=["drq"], seeds=[0]))
+    names = [Path(spec.folder).name for spec in specs]
+    assert names == [
+        "cartpole-swingup_none_drq_s0_84px_100000",
+        "cartpole-swingup_video_drq_s0_84px_100000",
+        "cartpole-swingup_none_drq_s0_64px_100000",
+        "cartpole-swingup_video_drq_s0_64px_100000",
+    ]
+    assert [spec.env_kwargs["image_size"] for spec in specs] == [84, 84, 64, 64]
 
 
 def test_a_method_s_own_settings_win_over_the_benchmark_scale_and_precision_names_the_folder():
@@ -211,7 +223,7 @@ def test_the_published_seed_range_brackets_the_published_mean_curve():
 
 
 def test_summary_gives_the_return_kept_under_natural_video_per_method_and_image_size():
-    args = _args(settings=["none", "video"], methods=["sac", "drq"], image_size=64)
+    args = _args(settings=["none", "video"], methods=["sac", "drq"], image_sizes=[64])
     finals = {("none", 0): 400.0, ("none", 1): 600.0, ("video", 0): 200.0, ("video", 1): 300.0}
     results = [
         _fake_result(spec, finals[planet.setting_of({"spec": asdict(spec)}), spec.seed], 0.0)
