@@ -10,6 +10,8 @@
 * :func:`evaluate_zero_shot`: mean/std return of a trained model on an env with another distractor.
 * :func:`transfer_encoder` / :func:`freeze_encoder`: a new model for another task from a trained model's encoder.
 * :func:`distractor_gallery`: a PNG grid of observations, one row per distractor setting.
+* :mod:`~sb3_dbc.analysis.metric_scale`: the latent scale the bisimulation loss asks for (reward gaps over its pairs,
+  its fixed point ``E[gap] / (1 - c)``), against what a tanh or a LayerNorm latent can give.
 """
 
 from sb3_dbc.analysis.encoding import EXTRACTORS, encode_observations, get_features_extractor, value_estimates
@@ -28,6 +30,13 @@ from sb3_dbc.analysis.invariance import (
     score_observations,
     score_pixels,
 )
+from sb3_dbc.analysis.metric_scale import (
+    coordinate_gap,
+    fixed_point_distance,
+    layer_norm_gain,
+    pair_reward_gaps,
+    random_action_rewards,
+)
 from sb3_dbc.analysis.rollout import ACTION_SOURCES
 from sb3_dbc.analysis.state_invariance import find_state_distractors, record_true_states, state_invariance_score
 from sb3_dbc.analysis.transfer import encoder_modules, freeze_encoder, transfer_encoder
@@ -42,6 +51,7 @@ __all__ = [
     "GALLERY_SETTINGS",
     "LatentTSNE",
     "collect_observations",
+    "coordinate_gap",
     "collect_physics_states",
     "distractor_gallery",
     "encode_observations",
@@ -50,9 +60,13 @@ __all__ = [
     "freeze_encoder",
     "get_features_extractor",
     "find_state_distractors",
+    "fixed_point_distance",
     "get_physics_state",
     "invariance_score",
     "latent_tsne",
+    "layer_norm_gain",
+    "pair_reward_gaps",
+    "random_action_rewards",
     "record_true_states",
     "render_probe",
     "render_with_backgrounds",
