@@ -16,8 +16,11 @@ visits, the choice of log-determinant cannot steer its temperature there. It als
 values spread over the actions at those states: a critic that hardly tells actions apart gives the actor nothing to
 commit to.
 
-Run: ``python benchmarks/cartpole_behaviour.py RUN_FOLDER/model.zip [--episodes 2] [--actor]`` (about 30 s per
-episode).
+The episodes run on the benchmark's env at the model's own image size and frame stack (84 or 64 px), in the scene of
+one of ``planet100k.py``'s settings (``--setting video``: the natural video a ``video`` run trained with).
+
+Run: ``python benchmarks/cartpole_behaviour.py RUN_FOLDER/model.zip [--episodes 2] [--actor] [--setting video]``
+(about 30 s per episode).
 """
 
 from __future__ import annotations
@@ -30,10 +33,26 @@ import torch as th
 
 from sb3_dbc import make_dmc_env
 from sb3_dbc.common.distributions import tanh_log_abs_det
+from sb3_dbc.envs import distractors
 from sb3_dbc.objective_sac.saving import SAVED_CLASS_KEY, read_saved_data
 
 #: The PlaNet benchmark's cartpole-swingup env (benchmarks/planet100k.py).
 ENV_KWARGS = {"image_size": 84, "action_repeat": 8, "frame_stack": 3}
+#: The scenes of benchmarks/planet100k.py's settings: "video" is its natural video, the training half of the photos.
+SETTINGS = {
+    "none": {"distractor": "none"},
+    "video": {"distractor": "video", "distractor_kwargs": {"photos": list(distractors.TRAIN_PHOTOS)}},
+}
+
+
+def env_kwargs_for(model, setting: str = "none") -> dict:
+    """The benchmark's env at the model's own image size and frame stack (84 or 64 px runs), in one of its settings."""
+    if setting not in SETTINGS:
+        raise ValueError(f"setting must be one of {sorted(SETTINGS)}, got {setting!r}")
+    shape = model.observation_space.shape
+    if shape is None or len(shape) != 3 or shape[0] % 3 or shape[1] != shape[2]:
+        raise ValueError(f"expected a model of square stacked RGB frames (3 * frames, H, H), got observations {shape}")
+    return {**ENV_KWARGS, "image_size": int(shape[1]), "frame_stack": shape[0] // 3, **SETTINGS[setting]}
 
 
 def load_model(path: str):
@@ -173,10 +192,15 @@ def main() -> None:
     parser.add_argument(
         "--actor", action="store_true", help="also the actor's saturation and entropy estimates, and the critic's readout"
     )
+    parser.add_argument("--setting", choices=sorted(SETTINGS), default="none", help="the scene: planet100k's setting (none)")
     args = parser.parse_args()
     th.set_num_threads(1)
     model = load_model(args.model)
-    print(f"{args.model}: {type(model).__name__}, {model.num_timesteps} agent steps")
+    env_kwargs = env_kwargs_for(model, args.setting)
+    print(
+        f"{args.model}: {type(model).__name__}, {model.num_timesteps} agent steps; "
+        f"{env_kwargs['image_size']} px, setting {args.setting}"
+    )
     if args.actor:
         squash = getattr(model.policy, "squash_log_det", "epsilon")
         log_ent_coef = getattr(model, "log_ent_coef", None)  # None: a fixed coefficient
@@ -186,7 +210,7 @@ def main() -> None:
             f"target entropy {model.target_entropy}"
         )
     for seed in range(args.seed, args.seed + args.episodes):
-        b = episode_behaviour(model, seed)
+        b = episode_behaviour(model, seed, env_kwargs)
         print(
             f"seed {seed}: return {b['return']:.1f} over {b['agent_steps']} agent steps; pole upright (cos > 0.9) "
             f"{b['upright']:.0%} of them, below horizontal {b['below_horizontal']:.0%}; median angular speed "

@@ -108,3 +108,16 @@ def test_the_action_share_of_the_critic_s_first_layer_by_hand():
         for q_net in model.critic.q_networks:
             q_net[0].weight[:, 2] = 0.0
     assert behaviour.critic_readout(model, observations)["action_share"] == 0.0
+
+
+def test_the_env_follows_the_models_image_size_and_the_benchmarks_setting(tmp_path):
+    behaviour = load_benchmark("cartpole_behaviour")
+    env = behaviour.make_dmc_env("cartpole", "swingup", seed=0, image_size=32, action_repeat=8, frame_stack=3)
+    model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs={"net_arch": [8]}, seed=0)
+    assert behaviour.env_kwargs_for(model) == {"image_size": 32, "action_repeat": 8, "frame_stack": 3, "distractor": "none"}
+    video = behaviour.env_kwargs_for(model, "video")
+    assert video["distractor"] == "video" and video["distractor_kwargs"]["photos"][0] == "astronaut"  # the training half
+    episode = behaviour.episode_behaviour(model, seed=1, env_kwargs=video)
+    assert episode["agent_steps"] == 125
+    with pytest.raises(ValueError, match="setting must be one of \\['none', 'video'\\], got 'gas'"):
+        behaviour.env_kwargs_for(model, "gas")
