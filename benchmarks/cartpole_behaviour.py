@@ -14,7 +14,8 @@ exact ``log(1 - tanh(u)^2)`` (DrQ's) differ by more than 2.5% of ``1 - a^2``, an
 with each, against the model's target entropy and temperature. If the two estimates agree at the states the policy
 visits, the choice of log-determinant cannot steer its temperature there. It also prints how far the critic's Q
 values spread over the actions at those states: a critic that hardly tells actions apart gives the actor nothing to
-commit to.
+commit to. For a DBCSAC model it sets the latent's gap per coordinate over random pairs of those states beside the
+gap its bisimulation loss asks for at its fixed point on the episode's rewards (``benchmarks/bisim_scale.py``).
 
 The episodes run on the benchmark's env at the model's own image size and frame stack (84 or 64 px), in the scene of
 one of ``planet100k.py``'s settings (``--setting video``: the natural video a ``video`` run trained with).
@@ -32,8 +33,10 @@ import numpy as np
 import torch as th
 
 from sb3_dbc import make_dmc_env
+from sb3_dbc.analysis.metric_scale import coordinate_gap, fixed_point_distance, layer_norm_gain, pair_reward_gaps
 from sb3_dbc.common.distributions import tanh_log_abs_det
 from sb3_dbc.envs import distractors
+from sb3_dbc.losses import DBC_LOSS_FORMS
 from sb3_dbc.objective_sac.saving import SAVED_CLASS_KEY, read_saved_data
 
 #: The PlaNet benchmark's cartpole-swingup env (benchmarks/planet100k.py).
@@ -93,6 +96,7 @@ def episode_behaviour(model, seed: int, env_kwargs: dict | None = None) -> dict[
         "net_turns": float(abs(np.sum(vel)) * seconds_per_agent_step / (2 * np.pi)),
         "cosines": cosines[::10],
         "observations": np.stack(observations),
+        "rewards": np.array(rewards),
     }
 
 
@@ -147,12 +151,14 @@ def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict
       actions drawn uniformly from [-1, 1], the share that comes from the action, ``sum(W_a**2) / 3`` against the
       latent's ``sum(Var_states(W_z z))``. 1: the first layer sees only the action; 0: only the state;
     - ``layer_norm_gain``: where the latent's scale comes from: the mean ``|weight|`` of the LayerNorm in the
-      critic's encoder (1 at initialisation; ``nan`` without one).
+      critic's encoder (1 at initialisation; ``nan`` without one);
+    - ``pair_gap``: the latent's mean ``|z_ik - z_jk|`` per coordinate over the pairs the bisimulation loss forms (each
+      state against a random permutation of the states), to set beside what :func:`bisimulation_scale` asks for.
 
     :param model: a model of the package's SAC scaffold (its critic's features extractor is the encoder)
     :param observations: a batch of the env's observations
     :param n_actions: actions per state
-    :return: ``spread``, ``q``, ``l1``, ``dim_std``, ``max_abs``, ``action_share`` and ``layer_norm_gain``
+    :return: ``spread``, ``q``, ``l1``, ``dim_std``, ``max_abs``, ``action_share``, ``layer_norm_gain``, ``pair_gap``
     """
     critic = model.critic
     with th.no_grad():
@@ -181,6 +187,36 @@ def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict
         "max_abs": float(z.abs().max()),
         "action_share": float(np.mean(shares)),
         "layer_norm_gain": float(np.mean(gains)) if gains else float("nan"),
+        "pair_gap": float((z - z[th.as_tensor(np.random.default_rng(0).permutation(n_states))]).abs().mean()),
+    }
+
+
+def bisimulation_scale(model, rewards: np.ndarray) -> dict[str, float | str] | None:
+    """What ``model``'s bisimulation loss asks of its latent at its fixed point, on these rewards.
+
+    From the mean reward term over a random permutation's pairs (:mod:`sb3_dbc.analysis.metric_scale`), at the model's
+    bisimulation discount and in its loss's distance: the mean target distance, the gap per latent coordinate that
+    gives it, and the LayerNorm gain at which uncorrelated normalised coordinates lie that far apart.
+
+    :param model: a DBCSAC model (None comes back for a model without a bisimulation loss of the paper's or the
+        authors' form: SAC, DrQ, or MICo and SimSR, whose targets differ)
+    :param rewards: rewards of agent steps, e.g. an episode's
+    :return: ``discount``, ``distance``, ``reward_term``, ``target``, ``gap`` and ``gain``, or None
+    """
+    distance = getattr(model, "bisim_distance", None)
+    if distance not in DBC_LOSS_FORMS:
+        return None
+    discount = model.gamma if model.bisim_discount is None else model.bisim_discount
+    reward_term = float(pair_reward_gaps(rewards, distance=distance).mean())
+    target = fixed_point_distance(reward_term, discount)
+    gap = coordinate_gap(target, distance=distance, latent_dim=model.critic.features_extractor.features_dim)
+    return {
+        "discount": discount,
+        "distance": distance,
+        "reward_term": reward_term,
+        "target": target,
+        "gap": gap,
+        "gain": layer_norm_gain(gap),
     }
 
 
@@ -232,8 +268,16 @@ def main() -> None:
                 f"(median over states) around a best Q of {c['q']:.1f}; its latent: L1 norm {c['l1']:.1f} (median), "
                 f"std across states {c['dim_std']:.3f} per dimension (mean), largest |z| {c['max_abs']:.2f}; "
                 f"its encoder's LayerNorm gain {c['layer_norm_gain']:.2f} (mean |w|, 1 at the start); the action's share "
-                f"of its first layer's input variance {c['action_share']:.2%}"
+                f"of its first layer's input variance {c['action_share']:.2%}; its latent's gap per coordinate over a "
+                f"permutation's pairs of these states {c['pair_gap']:.3f}"
             )
+            scale = bisimulation_scale(model, b["rewards"])
+            if scale is not None:
+                print(
+                    f"  its bisimulation loss ({scale['distance']}, c = {scale['discount']:g}) on this episode's rewards: "
+                    f"reward term {scale['reward_term']:.3f} over a permutation's pairs, a target of {scale['target']:.2f} at "
+                    f"the fixed point: a gap per coordinate of {scale['gap']:.3f}, a LayerNorm gain of {scale['gain']:.2f}"
+                )
 
 
 if __name__ == "__main__":

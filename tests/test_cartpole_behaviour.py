@@ -5,7 +5,7 @@ import pytest
 import torch as th
 from benchmark_modules import load_benchmark
 
-from sb3_dbc import DBCSAC
+from sb3_dbc import DBCSAC, EncoderSAC
 
 
 def test_an_episode_is_described_by_the_poles_angle_speed_and_the_carts_place(tmp_path):
@@ -121,3 +121,36 @@ def test_the_env_follows_the_models_image_size_and_the_benchmarks_setting(tmp_pa
     assert episode["agent_steps"] == 125
     with pytest.raises(ValueError, match="setting must be one of \\['none', 'video'\\], got 'gas'"):
         behaviour.env_kwargs_for(model, "gas")
+
+
+def test_the_bisimulation_scale_of_a_model_by_hand():
+    behaviour = load_benchmark("cartpole_behaviour")
+    env = behaviour.make_dmc_env("cartpole", "swingup", seed=0, image_size=32, action_repeat=8, frame_stack=3)
+    policy_kwargs = {"net_arch": [8], "features_extractor_kwargs": {"features_dim": 6}}
+    model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs=policy_kwargs, bisim_discount=0.5, seed=0)
+    # default_rng(0).permutation(3) pairs (0, 3), (0.5, 0), (3, 0.5): smooth-L1 gaps 2.5, 0.125, 2.0.
+    scale = behaviour.bisimulation_scale(model, np.array([0.0, 0.5, 3.0]))
+    assert scale["distance"] == "smooth_l1_per_dim" and scale["discount"] == 0.5
+    assert scale["reward_term"] == pytest.approx(4.625 / 3)
+    assert scale["target"] == pytest.approx(2 * 4.625 / 3)
+    assert scale["gap"] == pytest.approx(2 * 4.625 / 3 + 0.5)  # smooth-L1 inverted above 0.5
+    assert scale["gain"] == pytest.approx((2 * 4.625 / 3 + 0.5) * np.sqrt(np.pi) / 2)
+    # The paper's L1 spreads the target over the 6 coordinates; gamma (0.99) when no bisimulation discount is given.
+    model_l1 = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs=policy_kwargs, bisim_distance="l1", seed=0)
+    scale = behaviour.bisimulation_scale(model_l1, np.array([0.0, 0.5, 3.0]))
+    assert scale["gap"] == pytest.approx(6.0 / 3 / 0.01 / 6)
+    assert (
+        behaviour.bisimulation_scale(EncoderSAC("CnnPolicy", env, buffer_size=10, policy_kwargs={"net_arch": [8]}), [0, 1])
+        is None
+    )
+
+
+def test_the_latents_pair_gap_is_over_a_permutations_pairs():
+    behaviour = load_benchmark("cartpole_behaviour")
+    env = behaviour.make_dmc_env("cartpole", "swingup", seed=0, image_size=32, action_repeat=8, frame_stack=3)
+    observations = np.stack([env.reset(seed=seed)[0] for seed in range(3)])
+    model = DBCSAC("CnnPolicy", env, buffer_size=10, policy_kwargs={"net_arch": [8]}, seed=0)
+    with th.no_grad():
+        z = model.critic.extract_features(model.policy.obs_to_tensor(observations)[0], model.critic.features_extractor)
+    expected = (z - z[[2, 0, 1]]).abs().mean()  # default_rng(0).permutation(3) is [2, 0, 1]
+    assert behaviour.critic_readout(model, observations)["pair_gap"] == pytest.approx(float(expected), rel=1e-5)
