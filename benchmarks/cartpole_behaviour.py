@@ -33,7 +33,13 @@ import numpy as np
 import torch as th
 
 from sb3_dbc import make_dmc_env
-from sb3_dbc.analysis.metric_scale import coordinate_gap, fixed_point_distance, layer_norm_gain, pair_reward_gaps
+from sb3_dbc.analysis.metric_scale import (
+    coordinate_gap,
+    fixed_point_distance,
+    layer_norm_gain,
+    pair_permutation,
+    pair_reward_gaps,
+)
 from sb3_dbc.common.distributions import tanh_log_abs_det
 from sb3_dbc.envs import distractors
 from sb3_dbc.losses import DBC_LOSS_FORMS
@@ -187,7 +193,7 @@ def critic_readout(model, observations: np.ndarray, n_actions: int = 21) -> dict
         "max_abs": float(z.abs().max()),
         "action_share": float(np.mean(shares)),
         "layer_norm_gain": float(np.mean(gains)) if gains else float("nan"),
-        "pair_gap": float((z - z[th.as_tensor(np.random.default_rng(0).permutation(n_states))]).abs().mean()),
+        "pair_gap": float((z - z[th.as_tensor(pair_permutation(n_states))]).abs().mean()),
     }
 
 

@@ -28,10 +28,11 @@ def test_reward_gaps_pair_each_reward_with_a_permutation_in_the_losss_distance()
     np.testing.assert_allclose(pair_reward_gaps(rewards, distance="smooth_l1_per_dim", seed=0), [2.5, 0.125, 2.0])
 
 
-def test_the_smooth_l1_is_the_one_the_loss_uses():
-    x = np.random.default_rng(1).normal(scale=2.0, size=200)
-    torch_value = F.smooth_l1_loss(th.as_tensor(x), th.zeros(200, dtype=th.float64), reduction="none").numpy()
-    np.testing.assert_allclose(metric_scale._smooth_l1(x), torch_value, rtol=1e-12)
+def test_the_pairs_are_a_seeded_permutation_of_the_batch():
+    np.testing.assert_array_equal(metric_scale.pair_permutation(4, seed=0), [2, 0, 1, 3])
+    assert sorted(metric_scale.pair_permutation(50, seed=7)) == list(range(50))
+    with pytest.raises(ValueError, match="n must be an integer >= 2 .*pairs.*got 1"):
+        metric_scale.pair_permutation(1)
 
 
 @pytest.mark.parametrize(
@@ -78,7 +79,7 @@ def test_the_gap_per_coordinate_inverts_the_losss_distance():
     assert coordinate_gap(0.5, distance="smooth_l1_per_dim") == pytest.approx(1.0)
     assert coordinate_gap(0.4999999, distance="smooth_l1_per_dim") == pytest.approx(1.0, abs=1e-6)
     for gap in (0.3, 0.9, 1.7, 40.0):
-        value = float(metric_scale._smooth_l1(np.array(gap)))
+        value = float(F.smooth_l1_loss(th.tensor(gap), th.tensor(0.0)))  # the loss's smooth-L1 of that gap
         assert coordinate_gap(value, distance="smooth_l1_per_dim") == pytest.approx(gap)
     with pytest.raises(ValueError, match="latent_dim .* got 0"):
         coordinate_gap(1.0, distance="l1", latent_dim=0)

@@ -34,6 +34,7 @@ from sb3_dbc.analysis.metric_scale import (
     coordinate_gap,
     fixed_point_distance,
     layer_norm_gain,
+    pair_permutation,
     pair_reward_gaps,
     random_action_rewards,
 )
@@ -65,6 +66,7 @@ __all__ = [
     "invariance_score",
     "latent_tsne",
     "layer_norm_gain",
+    "pair_permutation",
     "pair_reward_gaps",
     "random_action_rewards",
     "record_true_states",

@@ -7,6 +7,7 @@ themselves (a stationary replay stream, random pairing), the mean distance at th
 reward gap. A latent whose coordinates cannot lie that far apart (a tanh bounds each to [-1, 1]) saturates; an
 unbounded one behind a LayerNorm can only get there by growing the LayerNorm's gain.
 
+* :func:`pair_permutation`: the pairs the loss forms, each sample against a random permutation of the batch.
 * :func:`pair_reward_gaps`: the reward term of the loss over its pairs, in the loss's own distance.
 * :func:`fixed_point_distance`: ``E[gap] / (1 - c)``.
 * :func:`coordinate_gap`: the gap ``|z_ik - z_jk|`` per latent coordinate at which the loss's distance is a given value.
@@ -19,6 +20,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import torch as th
+from torch.nn import functional as F
 
 from sb3_dbc.common.checks import check_choice, check_int, check_number
 from sb3_dbc.losses import DBC_LOSS_FORMS
@@ -27,10 +30,11 @@ from sb3_dbc.losses import DBC_LOSS_FORMS
 GAUSSIAN_PAIR_GAP = 2.0 / math.sqrt(math.pi)
 
 
-def _smooth_l1(x: np.ndarray) -> np.ndarray:
-    """Huber with beta 1, as ``torch.nn.functional.smooth_l1_loss`` (the authors' per-coordinate distance)."""
-    x = np.abs(x)
-    return np.where(x < 1.0, 0.5 * x * x, x - 0.5)
+def pair_permutation(n: int, seed: int = 0) -> np.ndarray:
+    """The partner of each of ``n`` samples in the loss's pairs: a random permutation of the batch (seeded)."""
+    n = check_int("n", n, minimum=2, why=" (the loss compares pairs)")
+    seed = check_int("seed", seed, minimum=0)
+    return np.random.default_rng(seed).permutation(n)
 
 
 def pair_reward_gaps(rewards: np.ndarray, distance: str = "smooth_l1_per_dim", seed: int = 0) -> np.ndarray:
@@ -43,14 +47,14 @@ def pair_reward_gaps(rewards: np.ndarray, distance: str = "smooth_l1_per_dim", s
     :return: one gap per reward, in the order of ``rewards``
     """
     distance = check_choice("distance", distance, DBC_LOSS_FORMS)
-    seed = check_int("seed", seed, minimum=0)
     rewards = np.asarray(rewards, dtype=np.float64)
     if rewards.ndim != 1 or rewards.size < 2:
         raise ValueError(f"rewards must be a 1-d array of at least 2 rewards (the loss compares pairs), got {rewards.shape}")
     if not np.all(np.isfinite(rewards)):
         raise ValueError("rewards must be finite; got NaN or infinity")
-    gaps = rewards - rewards[np.random.default_rng(seed).permutation(rewards.size)]
-    return np.abs(gaps) if distance == "l1" else _smooth_l1(gaps)
+    gaps = th.as_tensor(rewards - rewards[pair_permutation(rewards.size, seed)])
+    # The loss's own distances: |x| (Eq. 4) or torch's smooth-L1 (the authors' code, as bisimulation_loss computes it).
+    return (gaps.abs() if distance == "l1" else F.smooth_l1_loss(gaps, th.zeros_like(gaps), reduction="none")).numpy()
 
 
 def fixed_point_distance(mean_gap: float, discount: float) -> float:
