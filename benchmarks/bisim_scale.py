@@ -28,13 +28,7 @@ import time
 
 import numpy as np
 
-from sb3_dbc.analysis.metric_scale import (
-    coordinate_gap,
-    fixed_point_distance,
-    layer_norm_gain,
-    pair_reward_gaps,
-    random_action_rewards,
-)
+from sb3_dbc.analysis.metric_scale import latent_scale, pair_reward_gaps, random_action_rewards
 from sb3_dbc.losses import DBC_LOSS_FORMS
 
 #: The largest gap of one tanh coordinate, ``|tanh(a) - tanh(b)| < 2``.
@@ -63,14 +57,13 @@ def scale_rows(rewards: np.ndarray, args: argparse.Namespace) -> list[str]:
     """One line per (loss form, discount): the fixed point's distance and what a latent needs to give it."""
     rows = []
     for distance in args.distances:
-        gaps = pair_reward_gaps(rewards, distance=distance, seed=args.seed)
         for discount in args.discounts:
-            target = fixed_point_distance(float(gaps.mean()), discount)
-            gap = coordinate_gap(target, distance=distance, latent_dim=args.latent_dim)
+            scale = latent_scale(rewards, discount, distance=distance, latent_dim=args.latent_dim, seed=args.seed)
+            gap = scale["gap"]
             tanh = "yes" if gap < TANH_COORDINATE_GAP else f"no ({gap / TANH_COORDINATE_GAP:.2f}x its bound)"
             rows.append(
-                f"  {distance:<18} c={discount:<5} reward term {gaps.mean():7.3f}  target {target:8.2f}  "
-                f"gap per coordinate {gap:7.3f}  LayerNorm gain {layer_norm_gain(gap):7.2f}  tanh can give it: {tanh}"
+                f"  {distance:<18} c={discount:<5} reward term {scale['reward_term']:7.3f}  target {scale['target']:8.2f}  "
+                f"gap per coordinate {gap:7.3f}  LayerNorm gain {scale['gain']:7.2f}  tanh can give it: {tanh}"
             )
     return rows
 

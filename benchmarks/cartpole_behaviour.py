@@ -33,13 +33,7 @@ import numpy as np
 import torch as th
 
 from sb3_dbc import make_dmc_env
-from sb3_dbc.analysis.metric_scale import (
-    coordinate_gap,
-    fixed_point_distance,
-    layer_norm_gain,
-    pair_permutation,
-    pair_reward_gaps,
-)
+from sb3_dbc.analysis.metric_scale import latent_scale, pair_permutation
 from sb3_dbc.common.distributions import tanh_log_abs_det
 from sb3_dbc.envs import distractors
 from sb3_dbc.losses import DBC_LOSS_FORMS
@@ -213,17 +207,9 @@ def bisimulation_scale(model, rewards: np.ndarray) -> dict[str, float | str] | N
     if distance not in DBC_LOSS_FORMS:
         return None
     discount = model.gamma if model.bisim_discount is None else model.bisim_discount
-    reward_term = float(pair_reward_gaps(rewards, distance=distance).mean())
-    target = fixed_point_distance(reward_term, discount)
-    gap = coordinate_gap(target, distance=distance, latent_dim=model.critic.features_extractor.features_dim)
-    return {
-        "discount": discount,
-        "distance": distance,
-        "reward_term": reward_term,
-        "target": target,
-        "gap": gap,
-        "gain": layer_norm_gain(gap),
-    }
+    latent_dim = model.critic.features_extractor.features_dim
+    scale = latent_scale(np.asarray(rewards), discount, distance=distance, latent_dim=latent_dim)
+    return {"discount": discount, "distance": distance, **scale}
 
 
 def main() -> None:

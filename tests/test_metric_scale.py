@@ -122,3 +122,14 @@ def test_the_benchmark_refuses_a_task_without_its_domain():
     bisim_scale = load_benchmark("bisim_scale")
     with pytest.raises(SystemExit):
         bisim_scale.parse_args(["--task", "swingup"])
+
+
+def test_the_latent_scale_chains_the_reward_term_fixed_point_gap_and_gain():
+    # Pairs (0, 3), (0.5, 0), (3, 0.5): smooth-L1 gaps 2.5, 0.125, 2.0; L1 gaps 3, 0.5, 2.5.
+    scale = metric_scale.latent_scale(np.array([0.0, 0.5, 3.0]), 0.5)
+    assert scale["reward_term"] == pytest.approx(4.625 / 3)
+    assert scale["target"] == pytest.approx(2 * 4.625 / 3)
+    assert scale["gap"] == pytest.approx(2 * 4.625 / 3 + 0.5)
+    assert scale["gain"] == pytest.approx((2 * 4.625 / 3 + 0.5) / GAUSSIAN_PAIR_GAP)
+    scale = metric_scale.latent_scale(np.array([0.0, 0.5, 3.0]), 0.9, distance="l1", latent_dim=4)
+    assert scale["target"] == pytest.approx(20.0) and scale["gap"] == pytest.approx(5.0)

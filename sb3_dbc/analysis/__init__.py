@@ -33,6 +33,7 @@ from sb3_dbc.analysis.invariance import (
 from sb3_dbc.analysis.metric_scale import (
     coordinate_gap,
     fixed_point_distance,
+    latent_scale,
     layer_norm_gain,
     pair_permutation,
     pair_reward_gaps,
@@ -64,6 +65,7 @@ __all__ = [
     "fixed_point_distance",
     "get_physics_state",
     "invariance_score",
+    "latent_scale",
     "latent_tsne",
     "layer_norm_gain",
     "pair_permutation",

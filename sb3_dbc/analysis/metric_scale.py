@@ -12,6 +12,7 @@ unbounded one behind a LayerNorm can only get there by growing the LayerNorm's g
 * :func:`fixed_point_distance`: ``E[gap] / (1 - c)``.
 * :func:`coordinate_gap`: the gap ``|z_ik - z_jk|`` per latent coordinate at which the loss's distance is a given value.
 * :func:`layer_norm_gain`: the LayerNorm gain at which uncorrelated normalised coordinates are that far apart.
+* :func:`latent_scale`: all of these at once for a stream of rewards and one form of the loss.
 * :func:`random_action_rewards`: the rewards of uniform random actions (the seed steps' data) on a dm-control task.
 """
 
@@ -97,6 +98,25 @@ def layer_norm_gain(gap: float) -> float:
     :param gap: mean ``|z_ik - z_jk|`` per coordinate (:func:`coordinate_gap`), >= 0
     """
     return check_number("gap", gap, minimum=0.0) / GAUSSIAN_PAIR_GAP
+
+
+def latent_scale(
+    rewards: np.ndarray, discount: float, distance: str = "smooth_l1_per_dim", latent_dim: int = 50, seed: int = 0
+) -> dict[str, float]:
+    """What the bisimulation loss asks of the latent at its fixed point, on these rewards.
+
+    :param rewards: rewards of agent steps (:func:`pair_reward_gaps`)
+    :param discount: the bisimulation discount ``c``, in [0, 1)
+    :param distance: the loss's form, ``"l1"`` or ``"smooth_l1_per_dim"``
+    :param latent_dim: coordinates of the latent
+    :param seed: seeds the pairing
+    :return: ``reward_term`` (the mean reward term over the pairs), ``target`` (:func:`fixed_point_distance`),
+        ``gap`` (:func:`coordinate_gap`) and ``gain`` (:func:`layer_norm_gain`)
+    """
+    reward_term = float(pair_reward_gaps(rewards, distance=distance, seed=seed).mean())
+    target = fixed_point_distance(reward_term, discount)
+    gap = coordinate_gap(target, distance=distance, latent_dim=latent_dim)
+    return {"reward_term": reward_term, "target": target, "gap": gap, "gain": layer_norm_gain(gap)}
 
 
 def random_action_rewards(domain: str, task: str, action_repeat: int, episodes: int = 10, seed: int = 0) -> np.ndarray:
