@@ -366,14 +366,50 @@ def test_generators_of_any_package_are_found_and_restored():
     assert (world.np_random.random(), world.legacy.rand(), world.lanes["rng"].random()) == expected
 
 
-def test_readme_steps_on_a_dmc_env_restore_every_generator(tmp_path):
+def test_a_generator_reached_by_two_paths_counts_once():
+    """A generator the saved env held at two paths (a wrapper's and, after a reset, its source's) is restored when
+    the new env has it at one of them; one the new env has at neither is reported at both."""
+    from sb3_dbc.checkpoints import random_states, restore_random_states
+
+    class Source:
+        def __init__(self) -> None:
+            self.rng: np.random.Generator | None = None
+
+    class SourceEnv(TinyStateEnv):
+        def __init__(self) -> None:
+            super().__init__()
+            self.rng = np.random.default_rng(3)
+            self.source = Source()
+
+    saved_env = SourceEnv()
+    saved_env.source.rng = saved_env.rng  # as a distractor source holds its wrapper's generator after a reset
+    states = random_states(SAC("MlpPolicy", saved_env, buffer_size=10, seed=0))
+    assert states["env_aliases"]["env0.env.source.rng"] == "env0.env.rng"
+    expected = saved_env.rng.random()
+
+    fresh = SAC("MlpPolicy", SourceEnv(), buffer_size=10, seed=0)  # its source has no generator yet
+    assert restore_random_states(fresh, states) == []
+    assert fresh.get_env().envs[0].unwrapped.rng.random() == expected
+
+    without_generators = SAC("MlpPolicy", TinyStateEnv(), buffer_size=10, seed=0)
+    assert restore_random_states(without_generators, states) == ["env0.env.rng", "env0.env.source.rng"]
+    # A checkpoint from before the aliases were saved: each path is a generator of its own.
+    older = {key: value for key, value in states.items() if key != "env_aliases"}
+    assert restore_random_states(SAC("MlpPolicy", SourceEnv(), buffer_size=10, seed=0), older) == ["env0.env.source.rng"]
+
+
+@pytest.mark.parametrize("distractor", ["none", "video", "ideal_gas"])
+def test_readme_steps_on_a_dmc_env_restore_every_generator(tmp_path, distractor):
     """The long-runs guide's Python steps (docs/guides/long_runs.md: a model with a seed on ``make_dmc_env``,
     resumed onto a new one): every generator of the saved env is found in the new env, so resuming does not warn.
     Shimmy's dm-control env overrides ``np_random``; its gymnasium ``_np_random`` exists only after a seeded reset,
-    which the new env has not had."""
+    which the new env has not had. A distractor source holds its wrapper's generator only after the first reset:
+    the new env has that generator at the wrapper's path alone, which is enough."""
 
     def make_env():
-        return sb3_dbc.make_dmc_env("cartpole", "swingup", image_size=32, action_repeat=8, render_quality="fast")
+        return sb3_dbc.make_dmc_env(
+            "cartpole", "swingup", image_size=32, action_repeat=8, render_quality="fast", distractor=distractor
+        )
 
     folder = tmp_path / "ckpt"
     model = DBCSAC("CnnPolicy", make_env(), **tiny_dbc_kwargs(seed=1, learning_starts=10))

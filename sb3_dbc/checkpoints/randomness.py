@@ -99,15 +99,30 @@ def _env_generators(env: VecEnv | None) -> dict[str, Any]:
     return found
 
 
+def _aliases(generators: dict[str, Any]) -> dict[str, str]:
+    """``{path: first path}`` for each path that reaches a generator already reached by an earlier path (a wrapper
+    and its distractor source hold the same generator, say)."""
+    first_path: dict[int, str] = {}
+    aliases = {}
+    for path, generator in generators.items():
+        first = first_path.setdefault(id(generator), path)
+        if first != path:
+            aliases[path] = first
+    return aliases
+
+
 def random_states(model: BaseAlgorithm) -> dict[str, Any]:
     """The random states a run draws from: torch (and CUDA), numpy's global generator, Python's ``random``, the
-    model's action space, and the generators reachable in the model's env (:func:`_walk_generators`)."""
+    model's action space, and the generators reachable in the model's env (:func:`_walk_generators`; under
+    ``"env_aliases"``, which of their paths reach one generator)."""
+    generators = _env_generators(model.get_env())
     states: dict[str, Any] = {
         "torch": th.get_rng_state(),
         "numpy": np.random.get_state(),
         "python": random.getstate(),
         "action_space": model.action_space.np_random.bit_generator.state,
-        "env": {path: _generator_state(gen) for path, gen in _env_generators(model.get_env()).items()},
+        "env": {path: _generator_state(gen) for path, gen in generators.items()},
+        "env_aliases": _aliases(generators),
     }
     if th.cuda.is_available() and th.cuda.is_initialized():
         states["cuda"] = th.cuda.get_rng_state_all()
@@ -115,12 +130,20 @@ def random_states(model: BaseAlgorithm) -> dict[str, Any]:
 
 
 def restore_random_states(model: BaseAlgorithm, states: dict[str, Any]) -> list[str]:
-    """Set the random states saved by :func:`random_states`; return the env generators not found in this env."""
+    """Set the random states saved by :func:`random_states`; return the env generators not found in this env.
+
+    A generator the saved env reached by several paths counts as found when this env has it at one of them: a
+    distractor source gets its wrapper's generator only at the first reset, so a new env has it at the wrapper's
+    path alone."""
     generators = _env_generators(model.get_env())
-    missing = []
+    not_found = []
     for path, saved in states["env"].items():
         if path not in generators or not _set_generator_state(generators[path], saved):
-            missing.append(path)
+            not_found.append(path)
+    # A checkpoint written before "env_aliases" was saved has none: each of its paths is a generator of its own.
+    aliases = states.get("env_aliases", {})
+    found = {aliases.get(path, path) for path in states["env"] if path not in not_found}
+    missing = [path for path in not_found if aliases.get(path, path) not in found]
     model.action_space.np_random.bit_generator.state = states["action_space"]
     th.set_rng_state(states["torch"])
     if "cuda" in states and th.cuda.is_available():
