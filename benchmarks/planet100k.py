@@ -233,11 +233,14 @@ def setting_of(result: dict[str, Any]) -> str:
 
 
 def report(result: dict[str, Any]) -> str:
+    """One run's line: task, setting, method, seed, image size (and precision unless bf16), return, minutes, curve."""
     spec = result["spec"]
     curve = " ".join(f"{point['env_steps'] / 1000:g}k:{point['mean_return']:.0f}" for point in result.get("curve", []))
+    precision = precision_of(spec)
+    variant = f"{spec['env_kwargs']['image_size']} px" + ("" if precision == "bf16" else f", {precision}")
     return (
-        f"{task_of(result)} {setting_of(result)} {spec['method']} seed {spec['seed']}: return {result['final_return']:.1f}"
-        f" in {result['seconds'] / 60:.1f} min [{curve}]"
+        f"{task_of(result)} {setting_of(result)} {spec['method']} seed {spec['seed']} ({variant}): return "
+        f"{result['final_return']:.1f} in {result['seconds'] / 60:.1f} min [{curve}]"
     )
 
 

@@ -215,6 +215,19 @@ def test_summary_puts_ours_next_to_the_published_rows_and_judges_the_drq_aim():
     assert "Our DrQ (K = M = 2), float32 (1 seed): 750.0 ± n/a, which meets the aim of 667" in text
 
 
+def test_a_run_s_curve_line_names_its_image_size_and_a_precision_other_than_bf16():
+    """Runs of one method and seed at two image sizes, or in two precisions, get lines that tell them apart."""
+    specs = planet.make_specs(_args(methods=["drq"], seeds=[0], image_sizes=[84, 64]))
+    specs += planet.make_specs(_args(methods=["drq"], seeds=[0], precision="float32"))
+    lines = [planet.report(_fake_result(spec, 500.0, 0.0)) for spec in specs]
+    assert [line.split(": return")[0] for line in lines] == [
+        "cartpole-swingup none drq seed 0 (84 px)",
+        "cartpole-swingup none drq seed 0 (64 px)",
+        "cartpole-swingup none drq seed 0 (84 px, float32)",
+    ]
+    assert lines[0].endswith(": return 500.0 in 60.0 min [10k:250]"), lines[0]
+
+
 def test_the_published_seed_range_brackets_the_published_mean_curve():
     for task, curve in planet.DRQ_PUBLISHED_CURVE.items():
         ranges = planet.DRQ_PUBLISHED_RANGE[task]
