@@ -66,6 +66,7 @@ from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments
 from sb3_dbc.experiments.sweep import (
     METHOD_KWARGS,
     METHOD_LABELS,
+    PLANET_MODEL_KWARGS,
     RunSpec,
     describe_machine,
     prepare_run_process,
@@ -154,13 +155,6 @@ METHOD_CHOICES = (
     "sac",
     "dbcsac_c05_shift",
 )
-#: The scale of the published agents (over the sweep module's CPU-scale defaults).
-PLANET_MODEL_KWARGS: dict[str, Any] = {
-    "batch_size": 128,
-    "learning_starts": 1000,
-    "buffer_size": 100_000,
-    "policy_kwargs": {"net_arch": [1024, 1024], "features_extractor_kwargs": {"features_dim": 50}},
-}
 
 
 def precision_of(spec: dict[str, Any]) -> str:

@@ -1,10 +1,14 @@
-"""Does bfloat16 mixed precision learn like float32? DBCSAC ``precision="bf16"`` vs ``"float32"`` from pixels.
+"""Does bfloat16 mixed precision learn like float32? ``precision="bf16"`` vs ``"float32"`` from pixels.
 
-1. **Losses over the first updates** (one seed): the same DBCSAC in float32, in bf16, and in float32 from weights
-   perturbed by one part in a million (the yardstick: how far float32 drifts from rounding-size differences alone),
-   updated side by side on the same batches and random draws (the float32 model collects the data); the
-   bisimulation, transition and critic losses of every update, as means over blocks of updates, and per update the
-   correlation with float32 and the mean absolute difference relative to float32's mean absolute value.
+1. **Losses over the first updates** (one seed): the same DBCSAC (or ``--loss-method``) in float32, in bf16, and
+   in float32 from weights perturbed by one part in a million (the yardstick: how far float32 drifts from
+   rounding-size differences alone), updated side by side on the same batches and random draws (the float32 model
+   collects the data); the bisimulation, transition and critic losses of every update, as means over blocks of
+   updates, and per update the correlation with float32 and the mean absolute difference relative to float32's
+   mean absolute value.
+   ``--loss-method`` compares another method of the sweep module (``drq``: its critic loss, the one it logs every
+   update) and ``--loss-scale planet`` at the PlaNet benchmark's hyperparameters (``benchmarks/planet100k.py``; with
+   ``--image-size 84`` its observations too).
 2. **Final returns** (``--seeds``, default 3): cartpole-swingup from 32x32 pixels, no distractor, action repeat 8,
    4000 agent steps, the CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.sweep` (the pixel setting of
    ``benchmarks/distractor_control.py``), 10-episode deterministic evaluation. Prints each precision's mean and
@@ -29,39 +33,80 @@ from typing import Any
 
 import numpy as np
 
+from sb3_dbc.common.checks import check_choice, check_int
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
-from sb3_dbc.experiments.sweep import CPU_MODEL_KWARGS, METHOD_LABELS, RunSpec, add_common_arguments, run_sweep
+from sb3_dbc.experiments.sweep import (
+    CPU_MODEL_KWARGS,
+    METHOD_CLASSES,
+    METHOD_KWARGS,
+    METHOD_LABELS,
+    PLANET_MODEL_KWARGS,
+    RunSpec,
+    add_common_arguments,
+    make_model,
+    merge_kwargs,
+    run_sweep,
+)
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "precision_parity"
 LOSS_KEYS = ("bisim_loss", "transition_loss", "critic_loss")
 ENV_KWARGS = {"action_repeat": 8, "render_quality": "fast", "distractor": "none"}
+LOSS_SCALES = ("cpu", "planet")
 
 
-def track_losses(updates: int, seed: int, image_size: int, block: int) -> str:
-    """Update float32, bf16 and perturbed-float32 DBCSAC side by side on the same batches; return the loss tables.
+def track_losses(
+    updates: int,
+    seed: int,
+    image_size: int,
+    block: int,
+    method: str = "dbcsac",
+    scale: str = "cpu",
+    threads: int = 2,
+) -> str:
+    """Update float32, bf16 and perturbed-float32 copies of ``method`` side by side on the same batches; return the
+    loss tables.
 
     The perturbed float32 model starts from the float32 weights times ``1 + 1e-6 * noise``: how far two float32
     trainings drift apart from a difference of rounding size is the yardstick for the bf16 run's drift.
-    """
-    import copy
 
+    :param updates: gradient steps compared.
+    :param seed: seeds the models, the env and the perturbation.
+    :param image_size: pixels per side.
+    :param block: updates per row of the table.
+    :param method: a method of :mod:`sb3_dbc.experiments.sweep` (``dbcsac``, ``drq``, ...); the losses compared are
+        those of :data:`LOSS_KEYS` it logs.
+    :param scale: ``"cpu"``, the sweep module's CPU-scale hyperparameters and fast renders; ``"planet"``, the PlaNet
+        benchmark's (those of ``benchmarks/planet100k.py``: batch 128, hidden 1024 x 2, 1000 seed steps, default
+        render quality).
+    :param threads: torch threads.
+    """
     import torch as th
     from stable_baselines3.common.logger import configure
 
-    from sb3_dbc import DBCSAC, make_dmc_env
+    from sb3_dbc import make_dmc_env
 
-    th.set_num_threads(2)
+    check_choice("method", method, list(METHOD_CLASSES))
+    check_choice("scale", scale, LOSS_SCALES)
+    updates, block = check_int("updates", updates, 1), check_int("block", block, 1)
+    th.set_num_threads(check_int("threads", threads, 1))
+    env_kwargs = {**ENV_KWARGS, "render_quality": "fast" if scale == "cpu" else "default"}
+    scale_kwargs = {} if scale == "cpu" else PLANET_MODEL_KWARGS
+    learning_starts = merge_kwargs(CPU_MODEL_KWARGS, METHOD_KWARGS.get(method, {}), scale_kwargs)["learning_starts"]
     models = {}
     for name, precision in (("float32", "float32"), ("bf16", "bf16"), ("float32 perturbed", "float32")):
-        env = make_dmc_env("cartpole", "swingup", image_size=image_size, seed=seed, **ENV_KWARGS)
-        kwargs = copy.deepcopy(CPU_MODEL_KWARGS)
-        models[name] = DBCSAC("CnnPolicy", env, seed=seed, buffer_size=updates + 1000, precision=precision, **kwargs)
+        env = make_dmc_env("cartpole", "swingup", image_size=image_size, seed=seed, **env_kwargs)
+        own = {"precision": precision, "buffer_size": updates + learning_starts}
+        kwargs = merge_kwargs(scale_kwargs, own)
+        spec = RunSpec(
+            method=method, domain="cartpole", task="swingup", seed=seed, steps=updates, folder="", model_kwargs=kwargs
+        )
+        models[name] = make_model(spec, env)
     generator = th.Generator().manual_seed(seed)
     with th.no_grad():
         for p in models["float32 perturbed"].policy.parameters():
             p.mul_(1 + 1e-6 * th.randn(p.shape, generator=generator))
     # The float32 model collects the data (one environment step per update); all then update on the same batch and
-    # the same random draws (permutation, reparameterisation), so the losses differ by arithmetic alone.
+    # the same random draws (permutation, reparameterisation, augmentation), so the losses differ by arithmetic alone.
     reference = models["float32"]
     reference.learn(reference.learning_starts)
     reference.gradient_steps = 0  # learn() below only collects; the updates are made here
@@ -69,7 +114,7 @@ def track_losses(updates: int, seed: int, image_size: int, block: int) -> str:
         if model is not reference:
             model.replay_buffer = reference.replay_buffer
             model.set_logger(configure(folder=None, format_strings=[]))
-    losses: dict[str, dict[str, list[float]]] = {name: {k: [] for k in LOSS_KEYS} for name in models}
+    losses: dict[str, dict[str, list[float]]] = {name: {} for name in models}
     for _ in range(updates):
         reference.learn(1, reset_num_timesteps=False)
         state = th.random.get_rng_state(), np.random.get_state()
@@ -78,20 +123,22 @@ def track_losses(updates: int, seed: int, image_size: int, block: int) -> str:
             np.random.set_state(state[1])
             model.train(gradient_steps=1, batch_size=model.batch_size)
         for name, model in models.items():
+            logged = model.logger.name_to_value
             for key in LOSS_KEYS:
-                losses[name][key].append(model.logger.name_to_value[f"train/{key}"])
-    lines = [f"Losses over the first {updates} updates (seed {seed}), means over blocks of {block} updates:", ""]
-    header = " | ".join(f"{k} f32 | bf16 | f32 perturbed" for k in LOSS_KEYS)
-    lines += [f"| updates | {header} |", "|---" * (1 + 3 * len(LOSS_KEYS)) + "|"]
+                if f"train/{key}" in logged:
+                    losses[name].setdefault(key, []).append(logged[f"train/{key}"])
+    keys = [key for key in LOSS_KEYS if key in losses["float32"]]
+    lines = [f"{METHOD_LABELS[method]}, {scale} scale, {image_size} px: losses over the first {updates} updates "]
+    lines[0] += f"(seed {seed}), means over blocks of {block} updates:"
+    header = " | ".join(f"{k} f32 | bf16 | f32 perturbed" for k in keys)
+    lines += ["", f"| updates | {header} |", "|---" * (1 + 3 * len(keys)) + "|"]
     for start in range(0, updates, block):
-        cells = [
-            " | ".join(f"{np.mean(losses[name][key][start : start + block]):.4f}" for name in models) for key in LOSS_KEYS
-        ]
+        cells = [" | ".join(f"{np.mean(losses[name][key][start : start + block]):.4f}" for name in models) for key in keys]
         lines.append(f"| {start}-{min(start + block, updates) - 1} | " + " | ".join(cells) + " |")
     lines.append("")
     for other in ("bf16", "float32 perturbed"):
         stats = []
-        for key in LOSS_KEYS:
+        for key in keys:
             a, b = np.asarray(losses["float32"][key]), np.asarray(losses[other][key])
             corr = float(np.corrcoef(a, b)[0, 1]) if updates > 2 else math.nan
             gap = float(np.mean(np.abs(b - a)) / np.mean(np.abs(a)))
@@ -156,6 +203,16 @@ def main() -> None:
     add_common_arguments(parser, steps=4000, output=OUTPUT)
     parser.add_argument("--loss-updates", type=int, default=1000, help="updates of the loss comparison")
     parser.add_argument("--loss-block", type=int, default=100, help="updates per row of the loss table")
+    parser.add_argument(
+        "--loss-method", default="dbcsac", choices=list(METHOD_CLASSES), help="method of the loss comparison (dbcsac)"
+    )
+    parser.add_argument(
+        "--loss-scale",
+        default="cpu",
+        choices=LOSS_SCALES,
+        help="hyperparameters of the loss comparison: the CPU scale (default) or the PlaNet benchmark's",
+    )
+    parser.add_argument("--loss-threads", type=int, default=2, help="torch threads of the loss comparison")
     parser.add_argument("--skip-losses", action="store_true")
     parser.add_argument("--skip-returns", action="store_true")
     args = parser.parse_args()
@@ -167,7 +224,15 @@ def main() -> None:
     texts = []
     if not args.skip_losses:
         start = time.perf_counter()
-        text = track_losses(args.loss_updates, args.seeds[0], args.image_size, args.loss_block)
+        text = track_losses(
+            args.loss_updates,
+            args.seeds[0],
+            args.image_size,
+            args.loss_block,
+            method=args.loss_method,
+            scale=args.loss_scale,
+            threads=args.loss_threads,
+        )
         text += f"\nwall time: {(time.perf_counter() - start) / 60:.1f} min"
         print(text, flush=True)
         texts.append(text)

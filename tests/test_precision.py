@@ -169,3 +169,35 @@ def test_float64_gradient_step(update_order):
     for optimizer in (model.actor.optimizer, model.critic.optimizer, model.policy.encoder_optimizer):
         for state in optimizer.state.values():
             assert all(v.dtype == th.float64 for v in state.values() if isinstance(v, th.Tensor) and v.ndim > 0)
+
+
+@needs_bf16
+def test_parity_benchmark_compares_the_losses_each_method_logs():
+    from benchmark_modules import load_benchmark
+
+    parity = load_benchmark("precision_parity")
+    text = parity.track_losses(4, 0, 32, 2, method="drq", threads=1)
+    lines = text.splitlines()
+    assert lines[0].startswith("DrQ (K = M = 2), cpu scale, 32 px: losses over the first 4 updates")
+    # EncoderSAC logs no bisimulation or transition loss: the table has the critic's columns only.
+    assert lines[2] == "| updates | critic_loss f32 | bf16 | f32 perturbed |"
+    rows = [line.split(" | ") for line in lines[4:6]]
+    assert [row[0] for row in rows] == ["| 0-1", "| 2-3"]
+    for row in rows:
+        float32, bf16, perturbed = (float(cell.strip(" |")) for cell in row[1:])
+        assert perturbed == pytest.approx(float32, rel=1e-3)
+        assert bf16 == pytest.approx(float32, rel=0.05)
+    assert lines[-2].startswith("bf16 vs float32, per update: critic_loss correlation")
+    assert lines[-1].startswith("float32 perturbed vs float32, per update: critic_loss correlation")
+
+
+def test_parity_benchmark_names_a_bad_method_or_scale():
+    from benchmark_modules import load_benchmark
+
+    parity = load_benchmark("precision_parity")
+    with pytest.raises(ValueError, match="Unknown method 'drq2'.*accepted: .*drq"):
+        parity.track_losses(4, 0, 32, 2, method="drq2")
+    with pytest.raises(ValueError, match="Unknown scale 'paper'.*accepted: cpu, planet"):
+        parity.track_losses(4, 0, 32, 2, scale="paper")
+    with pytest.raises(ValueError, match="threads"):
+        parity.track_losses(4, 0, 32, 2, threads=0)

@@ -154,6 +154,14 @@ CPU_MODEL_KWARGS: dict[str, Any] = {
     "learning_starts": 500,
     "policy_kwargs": {"net_arch": [256, 256], "features_extractor_kwargs": {"features_dim": 50}},
 }
+#: The scale of the published pixel agents (DrQ, SAC-AE, DBC) over :data:`CPU_MODEL_KWARGS`: the settings of
+#: ``benchmarks/planet100k.py``.
+PLANET_MODEL_KWARGS: dict[str, Any] = {
+    "batch_size": 128,
+    "learning_starts": 1000,
+    "buffer_size": 100_000,
+    "policy_kwargs": {"net_arch": [1024, 1024], "features_extractor_kwargs": {"features_dim": 50}},
+}
 
 
 @dataclass(frozen=True)
