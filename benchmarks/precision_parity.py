@@ -76,7 +76,7 @@ def track_losses(
     :param method: a method of :mod:`sb3_dbc.experiments.sweep` (``dbcsac``, ``drq``, ...); the losses compared are
         those of :data:`LOSS_KEYS` it logs. A method with a first-step burst (``initial_update_burst``:
         ``dbcsac_authors``, 999 updates) makes it inside its first compared update, as in training, and that update's
-        row is the burst's mean.
+        loss is the burst's mean.
     :param scale: ``"cpu"``, the sweep module's CPU-scale hyperparameters and fast renders; ``"planet"``, the PlaNet
         benchmark's (those of ``benchmarks/planet100k.py``: batch 128, hidden 1024 x 2, 1000 seed steps, default
         render quality).
