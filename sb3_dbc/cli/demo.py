@@ -58,7 +58,7 @@ def demo_command(argv: Sequence[str]) -> int:
         "-conf", "--conf-file", default=str(CONFIG_DIR / "demo.yml"), help="YAML config (default: zoo_configs/demo.yml)"
     )
     parser.add_argument("--env", default=None, help="env id with an entry in the config (default: the config's only entry)")
-    parser.add_argument("-n", "--n-timesteps", type=int, default=-1, help="agent steps (default: the config's n_timesteps)")
+    parser.add_argument("-n", "--n-timesteps", type=int, default=None, help="agent steps (default: the config's n_timesteps)")
     parser.add_argument("--eval-freq", type=int, default=500, help="evaluate every n agent steps (default: 500)")
     parser.add_argument("--eval-episodes", type=int, default=2, help="episodes per evaluation (default: 2)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
@@ -74,6 +74,11 @@ def demo_command(argv: Sequence[str]) -> int:
     output = Path(args.output)
     if not Path(args.conf_file).is_file():
         raise CLIError(f"config file {args.conf_file} does not exist")
+    if args.n_timesteps is not None and args.n_timesteps < 1:
+        raise CLIError(
+            f"-n / --n-timesteps must be an integer >= 1 (agent steps; leave it out for the config's n_timesteps), "
+            f"got {args.n_timesteps}"
+        )
     if args.n_frames < 1:
         raise CLIError(f"--n-frames must be >= 1, got {args.n_frames}")
     if args.eval_freq < 1 or args.eval_episodes < 1:
@@ -117,9 +122,11 @@ def _run_demo(args: argparse.Namespace, output: Path, logs: Path) -> int:
     train_argv = [
         "--algo", "dbcsac", "--env", args.env, "-conf", args.conf_file, "-f", str(logs),
         "--eval-freq", str(args.eval_freq), "--eval-episodes", str(args.eval_episodes), "--seed", str(args.seed),
-        "-n", str(args.n_timesteps), "--log-interval", "4", "--num-threads", str(args.num_threads),
+        "--log-interval", "4", "--num-threads", str(args.num_threads),
         "--device", "cpu",  # a CPU-sized run, and the summary says so (rl_zoo3's default would pick a GPU)
     ]  # fmt: skip
+    if args.n_timesteps is not None:  # left out, `train` runs the config's n_timesteps
+        train_argv += ["-n", str(args.n_timesteps)]
     print(f"[demo] {PROG} train {' '.join(train_argv)}", flush=True)
     train_command(train_argv)
     train_seconds = time.time() - start
