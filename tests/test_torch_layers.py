@@ -1,15 +1,17 @@
 """sb3_dbc.common.torch_layers: the pixel and state encoders and their initialisation."""
 
+import warnings
+
 import numpy as np
 import pytest
 import torch as th
-from dbc_fakes import image_env, single_thread  # noqa: F401  (single_thread is a fixture)
+from dbc_fakes import TinyDictEnv, TinyStateEnv, image_env, single_thread, tiny_dbc_kwargs  # noqa: F401  (a fixture)
 from gymnasium import spaces
 from stable_baselines3 import A2C, PPO, SAC, TD3
 from torch import nn
 
-from sb3_dbc import DBCEncoder
-from sb3_dbc.common.torch_layers import DBCMlpEncoder, orthogonal_init
+from sb3_dbc import DBCSAC, DBCEncoder
+from sb3_dbc.common.torch_layers import DBCMlpEncoder, DBCMultiInputEncoder, orthogonal_init
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -131,3 +133,58 @@ def test_every_sb3_algorithm_can_use_the_dbc_encoder(algo, channels_last):
     after = list(encoder.parameters())
     assert any(not th.equal(b, a) for b, a in zip(before, after, strict=True)), "the encoder did not learn"
     assert model.predict(image_env().observation_space.sample(), deterministic=True)[0].shape == (2,)
+
+
+# --- SB3 compatibility: CombinedExtractor's cnn_output_dim, one use_tanh rule, MlpPolicy on images --------------
+
+
+def test_multi_input_encoder_accepts_sb3s_cnn_output_dim():
+    """SB3's ``CombinedExtractor(cnn_output_dim=...)``: the size each image key's CNN outputs, here a Linear -> ReLU
+    per image key after its conv maps, before the vector keys join."""
+    space = spaces.Dict({"front": image_space(3, 24), "side": image_space(3, 24), "joints": spaces.Box(-1, 1, (3,))})
+    conv_dim = 4 * 5 * 5  # 24 -> 11 -> 9 -> 7 -> 5
+    encoder = DBCMultiInputEncoder(space, features_dim=8, num_filters=4, cnn_output_dim=16)
+    assert encoder.trunk_dim == 16 + 16 + 3
+    for key in ("front", "side"):
+        linear, relu = encoder.trunk.projections[key]
+        assert (linear.in_features, linear.out_features) == (conv_dim, 16) and isinstance(relu, nn.ReLU)
+    assert encoder.trunk.projections["front"] is not encoder.trunk.projections["side"]
+    obs = {key: th.as_tensor(np.stack([s.sample() for _ in range(2)])).float() for key, s in space.spaces.items()}
+    h = encoder.trunk(obs)
+    assert h.shape == (2, 35) and (h[:, :32] >= 0).all()  # the ReLU of each projection
+    assert th.equal(h[:, 32:], obs["joints"])
+    assert encoder(obs).shape == (2, 8)
+    # Left out: no projection, and the state dict a saved model holds stays what it was.
+    plain = DBCMultiInputEncoder(space, features_dim=8, num_filters=4)
+    assert plain.trunk_dim == 2 * conv_dim + 3 and not any("projections" in name for name in plain.state_dict())
+    with pytest.raises(ValueError, match=r"cnn_output_dim must be an integer >= 1 \(or None: no projection\), got 0"):
+        DBCMultiInputEncoder(space, cnn_output_dim=0)
+
+
+def test_multi_input_policy_trains_and_reloads_with_cnn_output_dim(tmp_path):
+    kwargs = tiny_dbc_kwargs(
+        policy_kwargs=dict(net_arch=[16], features_extractor_kwargs=dict(features_dim=8, cnn_output_dim=12))
+    )
+    model = DBCSAC("MultiInputPolicy", TinyDictEnv(), **kwargs).learn(40)
+    projection = model.policy.encoder.trunk.projections["pixels"][0]
+    assert projection.out_features == 12 and model.policy.encoder.trunk_dim == 12 + 3
+    model.save(tmp_path / "model")
+    loaded = DBCSAC.load(tmp_path / "model")
+    obs = TinyDictEnv().observation_space.sample()
+    np.testing.assert_array_equal(loaded.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
+
+
+def test_use_tanh_defaults_follow_one_rule():
+    """Conv encoders follow the authors' code (no tanh); the state encoder ends with tanh (see the module docs)."""
+    dict_space = spaces.Dict({"pixels": image_space(9, 24), "state": spaces.Box(-1, 1, (3,))})
+    assert not isinstance(DBCEncoder(image_space(size=24)).head[-1], nn.Tanh)
+    assert not isinstance(DBCMultiInputEncoder(dict_space).head[-1], nn.Tanh)
+    assert isinstance(DBCMlpEncoder(spaces.Box(-1, 1, (3,))).head[-1], nn.Tanh)
+
+
+def test_mlp_policy_on_images_warns_and_points_to_cnn_policy():
+    with pytest.warns(UserWarning, match=r"flattens their 9216 pixels into a Linear layer; use 'CnnPolicy' for images"):
+        DBCSAC("MlpPolicy", image_env(), **tiny_dbc_kwargs())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # state vectors: not a word
+        DBCSAC("MlpPolicy", TinyStateEnv(), **tiny_dbc_kwargs())

@@ -3,8 +3,14 @@
 Encoders are split into a ``trunk`` (the convolutions, for pixels) and a ``head`` (Linear + LayerNorm, optional
 tanh). DBC shares one trunk between the critic and the actor but gives each its own head, and the actor only
 sees the trunk output detached; the split lets the algorithm run the trunk once per batch and reuse it.
+
+One rule sets the default of ``use_tanh``: an encoder with a conv trunk (:class:`DBCEncoder`,
+:class:`DBCMultiInputEncoder`) follows the authors' code, which has no tanh (the paper's text has one), and every
+published pixel result here ran that way; :class:`DBCMlpEncoder`, for which the authors' code has nothing to
+follow, ends with tanh because the latent grew without bound without it (measured, see its docstring).
 """
 
+import warnings
 from abc import abstractmethod
 
 import gymnasium as gym
@@ -258,7 +264,8 @@ class DBCMlpEncoder(SplitFeaturesExtractor):
     Trunk: flatten, then Linear -> ReLU for each entry of ``hidden_sizes`` (shared by critic and actor, like
     the conv trunk); by default no hidden layer, so the trunk is the flattened state itself. Head: Linear ->
     LayerNorm -> tanh to ``features_dim``: the critic's head is the representation that the critic and the
-    bisimulation loss train, the actor has its own head on the (detached) trunk output.
+    bisimulation loss train, the actor has its own head on the (detached) trunk output. Image observations are
+    accepted (flattened, as SB3's ``MlpPolicy`` does) with a ``UserWarning`` that points to ``'CnnPolicy'``.
 
     Both defaults come from cartpole-swingup from states (``benchmarks/learn_state.py``, 20k steps, where SB3 SAC
     reaches about 845): the authors' code has no learned state encoder to follow, and
@@ -272,7 +279,8 @@ class DBCMlpEncoder(SplitFeaturesExtractor):
     :param observation_space: a Box observation space (flattened)
     :param features_dim: latent size
     :param hidden_sizes: widths of the trunk's hidden layers; ``()`` (default) makes the trunk a plain flatten
-    :param use_tanh: end with tanh (default True; see above)
+    :param use_tanh: end with tanh (default True, unlike the conv encoders, which follow the authors' code; see
+        above)
     :param latent_radius: rescale every latent to this L2 norm (``None``: off; see :class:`LatentHead`)
     :param max_norm: project the latents onto the L2 ball of this radius, robust DBC's norm constraint (``None``:
         off; see :class:`LatentHead`)
@@ -289,6 +297,15 @@ class DBCMlpEncoder(SplitFeaturesExtractor):
     ) -> None:
         if not isinstance(observation_space, spaces.Box):
             raise ValueError(f"DBCMlpEncoder needs a Box observation space, got {observation_space}")
+        if is_image_space(observation_space, check_channels=False):
+            # SB3 flattens images under MlpPolicy without a word; a 9x32x32 stack becomes a 9216-wide Linear input.
+            warnings.warn(
+                f"DBCMlpEncoder (the 'MlpPolicy' encoder) got image observations of shape {observation_space.shape} "
+                f"and flattens their {get_flattened_obs_dim(observation_space)} pixels into a Linear layer; use "
+                "'CnnPolicy' for images (the DBC conv encoder)",
+                UserWarning,
+                stacklevel=2,
+            )
         latent_radius, max_norm = check_latent_bounds(latent_radius, max_norm)
         for size in hidden_sizes:
             check_int("hidden_sizes entries", size, 1)
@@ -340,16 +357,22 @@ def split_dict_keys(observation_space: spaces.Dict, normalized_image: bool = Fal
 
 
 class _MultiInputTrunk(nn.Module):
-    """The conv trunk of each image key and the flattened vector keys, concatenated: ``(B, trunk_dim)``.
+    """The conv trunk of each image key (optionally projected: ``projections``) and the flattened vector keys,
+    concatenated: ``(B, trunk_dim)``.
 
     Under ``precision="bf16"`` the conv features are bfloat16; the vector keys are cast to the conv features' dtype
     to join them (the head's Linear reads its input in bfloat16 under autocast in either case).
     """
 
-    def __init__(self, image_trunks: dict[str, _ConvTrunk], vector_keys: list[str]) -> None:
+    def __init__(
+        self, image_trunks: dict[str, _ConvTrunk], vector_keys: list[str], projections: dict[str, nn.Module] | None = None
+    ) -> None:
         super().__init__()
         self.image_trunks = nn.ModuleDict(image_trunks)
         self.vector_keys = list(vector_keys)
+        # Only registered when given, so the state dict without cnn_output_dim stays what it always was.
+        if projections:
+            self.projections = nn.ModuleDict(projections)
 
     @property
     def image_keys(self) -> list[str]:
@@ -357,6 +380,8 @@ class _MultiInputTrunk(nn.Module):
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         parts = [trunk(observations[key]) for key, trunk in self.image_trunks.items()]
+        if hasattr(self, "projections"):
+            parts = [self.projections[key](part) for key, part in zip(self.image_trunks, parts, strict=True)]
         dtype = parts[0].dtype if parts else th.float32
         parts += [observations[key].flatten(1).to(dtype) for key in self.vector_keys]
         return th.cat(parts, dim=1)
@@ -371,16 +396,27 @@ class DBCMultiInputEncoder(SplitFeaturesExtractor):
     images, the critic's head and the trunk are the encoder that the TD loss and the objective train; the actor gets
     the trunk output detached and its own head, so the vector keys reach the actor through its head only.
 
+    ``cnn_output_dim`` is SB3's ``CombinedExtractor`` argument with its meaning, the output size of each image key's
+    CNN: each key's flattened conv maps go through their own Linear -> ReLU to that size (as SB3's ``NatureCNN``
+    ends) before they join the vector keys. Left out (``None``), the conv maps join the head directly, as in
+    :class:`DBCEncoder`; SB3's own default is 256.
+
+    ``use_tanh`` defaults to False, as :class:`DBCEncoder` (the authors' code): this is the conv encoder with vectors
+    joined. For a Dict of vectors only (no image key), :class:`DBCMlpEncoder`'s reason for a tanh applies: pass
+    ``use_tanh=True``.
+
     :param observation_space: a Dict of Box spaces: channel-first images (uint8 in [0, 255] unless
         ``normalized_image``) and vectors
     :param features_dim: latent size
     :param num_filters: channels of every conv layer
     :param num_layers: number of conv layers per image key
-    :param use_tanh: end with tanh (default False, as :class:`DBCEncoder`: the authors' code)
+    :param use_tanh: end with tanh (default False, as :class:`DBCEncoder`: the authors' code; see above)
     :param channels_last: run the convolutions in channels-last memory layout (same math; faster on CPU)
     :param normalized_image: the images are already scaled floats: any 3-d Box is an image key
     :param latent_radius: rescale every latent to this L2 norm (``None``: off; see :class:`LatentHead`)
     :param max_norm: project the latents onto the L2 ball of this radius (``None``: off; see :class:`LatentHead`)
+    :param cnn_output_dim: SB3's ``CombinedExtractor`` argument: the size each image key's conv features are
+        projected to (Linear -> ReLU, its own per key; ``None``: no projection, the default)
     """
 
     trunk: _MultiInputTrunk
@@ -396,20 +432,27 @@ class DBCMultiInputEncoder(SplitFeaturesExtractor):
         normalized_image: bool = False,
         latent_radius: float | None = None,
         max_norm: float | None = None,
+        cnn_output_dim: int | None = None,
     ) -> None:
         image_keys, vector_keys = split_dict_keys(observation_space, normalized_image)  # type: ignore[arg-type]
         check_int("num_filters", num_filters, 1)
         check_int("num_layers", num_layers, 1)
+        if cnn_output_dim is not None:
+            cnn_output_dim = check_int("cnn_output_dim", cnn_output_dim, 1, why=" (or None: no projection)")
         latent_radius, max_norm = check_latent_bounds(latent_radius, max_norm)
         super().__init__(observation_space, features_dim)
         self.use_tanh = use_tanh
         self.latent_radius, self.max_norm = latent_radius, max_norm
-        trunks = {}
+        trunks, projections = {}, {}
         for key in image_keys:
             shape = observation_space[key].shape  # type: ignore[index]
             _check_image_side(shape, num_layers, f"DBCMultiInputEncoder, observation key {key!r}")
             trunks[key] = _ConvTrunk(shape[0], num_filters, num_layers, channels_last)
-        self.trunk = _MultiInputTrunk(trunks, vector_keys)
+            if cnn_output_dim is not None:
+                with th.no_grad():
+                    conv_dim = int(trunks[key](th.zeros(1, *shape)).shape[1])
+                projections[key] = nn.Sequential(nn.Linear(conv_dim, cnn_output_dim), nn.ReLU())
+        self.trunk = _MultiInputTrunk(trunks, vector_keys, projections)
         with th.no_grad():
             dummy = {key: th.zeros(1, *space.shape) for key, space in observation_space.spaces.items()}  # type: ignore[attr-defined]
             self._trunk_dim = int(self.trunk(dummy).shape[1])
