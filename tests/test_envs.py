@@ -284,7 +284,7 @@ def test_video_files_train_eval_split(tmp_path):
         (
             dict(distractor="video", distractor_kwargs={"fps": 3}),
             ValueError,
-            r"Unknown distractor_kwargs for distractor='video' without video files \['fps'\]; accepted: photos",
+            r"Unknown distractor_kwargs for distractor='video' with video_source='clips' \['fps'\]; accepted: clips",
         ),
         (dict(distractor_kwargs={"n_discs": 3}), ValueError, r"Unknown distractor_kwargs for distractor='none' \['n_discs'\]"),
         (dict(distractor="video", video_dir="a", video_files=["b"]), ValueError, r"either video_dir or video_files"),

@@ -31,7 +31,7 @@ from sb3_dbc.common.checks import (
     close_match_hint,
 )
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS, BackgroundSource, IdealGasBackground, PhotoPanBackground
-from sb3_dbc.envs.video import VideoBackground, find_video_files
+from sb3_dbc.envs.video import DEFAULT_CLIPS, VideoBackground, bundled_clip_files, find_video_files
 
 __all__ = [
     "DISTRACTORS",
@@ -39,6 +39,7 @@ __all__ = [
     "DISTRACTOR_KINDS",
     "DistractorKind",
     "DistractorSpec",
+    "VIDEO_SOURCES",
     "background_kinds",
     "distractor_spec",
 ]
@@ -52,7 +53,8 @@ class DistractorKind:
     :param summary: one line on what the background shows.
     :param background_classes: the classes :attr:`build` makes (empty: the kind adds no background).
     :param kwargs: the keys accepted in ``distractor_kwargs``; with video files given (``takes_video_files``
-        kinds) none are, the files' options being ``video_max_frames`` and ``video_cache_mb``.
+        kinds) none are, the files' options being ``video_max_frames`` and ``video_cache_mb``, and without them those
+        of the ``video_source`` (:data:`VIDEO_SOURCES`).
     :param build: ``build(spec, height, width)`` returns the background source at the frame size, or None.
     :param takes_video_files: the kind accepts ``video_dir`` / ``video_files``.
     :param gallery_regions: the ``background`` regions the gallery shows it behind, one row each.
@@ -82,15 +84,17 @@ def _build_ideal_gas(spec: DistractorSpec, height: int, width: int) -> Backgroun
 
 def _build_video(spec: DistractorSpec, height: int, width: int) -> BackgroundSource:
     count = spec.video_count
-    if not spec.has_video_files:
-        # No files given: the offline default (photographs bundled with scikit-image).
-        options = dict(spec.distractor_kwargs)
+    options = dict(spec.distractor_kwargs)
+    if spec.video_source == "photo_pans":
         if count is not None:
             options["photos"] = tuple(options.get("photos", DEFAULT_PHOTOS))[:count]
         return PhotoPanBackground(height, width, grayscale=spec.grayscale_background, **options)
-    files = find_video_files(spec.video_dir) if spec.video_dir is not None else list(spec.video_files or ())
+    if spec.video_source == "clips":
+        files = bundled_clip_files(options.get("clips", DEFAULT_CLIPS))
+    else:
+        files = find_video_files(spec.video_dir) if spec.video_dir is not None else list(spec.video_files or ())
     if count is not None:
-        files = files[:count]  # the first ones, in the given (video_files) or sorted (video_dir) order
+        files = files[:count]  # the first ones, in the given (clips, video_files) or sorted (video_dir) order
     return VideoBackground(
         height,
         width,
@@ -99,6 +103,12 @@ def _build_video(spec: DistractorSpec, height: int, width: int) -> BackgroundSou
         max_frames=spec.video_max_frames,
         cache_mb=spec.video_cache_mb,
     )
+
+
+#: Where ``distractor="video"`` takes its frames when no ``video_dir`` / ``video_files`` is given
+#: (``video_source=...``), with the ``distractor_kwargs`` each accepts: real clips bundled offline (the default), or
+#: pans over bundled photographs (the stand-in used before the clips).
+VIDEO_SOURCES: dict[str, tuple[str, ...]] = {"clips": ("clips",), "photo_pans": PhotoPanBackground.KWARGS}
 
 
 #: The accepted ``distractor`` values, in the order the docs, env ids and gallery list them.
@@ -115,9 +125,10 @@ DISTRACTOR_KINDS: dict[str, DistractorKind] = {
         ),
         DistractorKind(
             "video",
-            "natural video: the user's files (video_dir / video_files), or pans over bundled photographs",
+            "natural video: real clips bundled offline (video_source='clips', the default), the user's files "
+            "(video_dir / video_files), or pans over bundled photographs (video_source='photo_pans')",
             (VideoBackground, PhotoPanBackground),
-            PhotoPanBackground.KWARGS,
+            tuple(key for keys in VIDEO_SOURCES.values() for key in keys),
             _build_video,
             takes_video_files=True,
             gallery_regions=("sky", "sky_floor"),
@@ -145,13 +156,18 @@ class DistractorSpec:
     :param distractor: a key of :data:`DISTRACTOR_KINDS` (``"none"``: the stock scene).
     :param video_dir: with ``"video"``: a folder (searched recursively) or a glob pattern of video files.
     :param video_files: with ``"video"``: an explicit list of files instead of ``video_dir``. With neither, the
-        offline default (pans over photographs bundled with scikit-image).
+        frames come from ``video_source``.
+    :param video_source: with ``"video"`` and no video files: ``"clips"`` (real video clips bundled offline,
+        :data:`~sb3_dbc.envs.video.BUNDLED_CLIPS`; ``distractor_kwargs={"clips": [...]}`` picks some) or
+        ``"photo_pans"`` (pans over photographs bundled with scikit-image; ``distractor_kwargs`` ``photos``,
+        ``shot_steps``, ``zoom_range``). None, the default: ``"clips"``, or ``"photo_pans"`` when
+        ``distractor_kwargs`` name photo-pan options (so configs written before the clips keep their meaning).
     :param grayscale_background: show the distractor in grey (the paper) rather than colour.
     :param distractor_kwargs: options of the background class (see :attr:`DistractorKind.kwargs`).
     :param video_max_frames: frames kept per video file.
     :param video_cache_mb: memory budget, MiB, of the decoded video frames over all files.
-    :param video_count: with ``"video"``: use only the first this many videos (or photographs of the offline
-        default), as the Distracting Control Suite's levels do (easy 4, medium 8); None: all of them.
+    :param video_count: with ``"video"``: use only the first this many videos, clips or photographs, as the
+        Distracting Control Suite's levels do (easy 4, medium 8); None: all of them.
     :raises ValueError: an unknown kind or option, an out-of-range value, or video files with a kind that takes
         none (:class:`~sb3_dbc.common.checks.ArgumentTypeError`, also a ``TypeError``, for a wrong type).
     """
@@ -159,6 +175,7 @@ class DistractorSpec:
     distractor: str = "none"
     video_dir: str | os.PathLike | None = None
     video_files: Sequence[str] | None = None
+    video_source: str | None = None
     grayscale_background: bool = True
     distractor_kwargs: Mapping[str, Any] | None = None
     video_max_frames: int = 1000
@@ -198,13 +215,27 @@ class DistractorSpec:
                 )
             set_(self, "video_files", tuple(self.video_files))
         options = {} if self.distractor_kwargs is None else self.distractor_kwargs
+        if self.video_source is not None:
+            if not kind.takes_video_files or self.has_video_files:
+                accepted = " or ".join(f"distractor={name!r}" for name in _video_file_kinds())
+                raise ValueError(
+                    f"video_source picks the frames of {accepted} without video_dir / video_files, got "
+                    f"video_source={self.video_source!r} with distractor={self.distractor!r}"
+                    + (" and video files (leave video_source out)" if self.has_video_files else "")
+                )
+            check_choice("video_source", self.video_source, VIDEO_SOURCES)
+        elif kind.takes_video_files and not self.has_video_files:
+            photo_pans = isinstance(options, Mapping) and any(key in options for key in VIDEO_SOURCES["photo_pans"])
+            set_(self, "video_source", "photo_pans" if photo_pans else "clips")
         if self.has_video_files:
             # The files' own options are separate arguments: no distractor_kwargs apply.
             files = "with video files (use video_max_frames, video_cache_mb)"
             check_keys(f"distractor_kwargs for distractor={kind.name!r} {files}", options, ())
+        elif self.video_source is not None:
+            source = f" with video_source={self.video_source!r}"
+            check_keys(f"distractor_kwargs for distractor={kind.name!r}{source}", options, VIDEO_SOURCES[self.video_source])
         else:
-            suffix = " without video files" if kind.takes_video_files else ""
-            check_keys(f"distractor_kwargs for distractor={kind.name!r}{suffix}", options, kind.kwargs)
+            check_keys(f"distractor_kwargs for distractor={kind.name!r}", options, kind.kwargs)
         set_(self, "distractor_kwargs", dict(options))
 
     @property
