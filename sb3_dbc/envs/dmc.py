@@ -32,6 +32,7 @@ MuJoCo model and camera (never to pixels), seeded, redrawn every episode, report
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from typing import Any
 
@@ -259,7 +260,16 @@ def make_dmc_env(
     if background_source is not None and not background_dynamic:
         background_source = StaticBackground(background_source)
 
-    dm_env = suite.load(domain, task, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
+    # dm-control's cheetah.xml sets <compiler settotalmass>, which MuJoCo (3.17 here) reports through absl at every load:
+    # nothing the user can change, so that one message is dropped while the suite loads the model.
+    def drop_settotalmass(record: logging.LogRecord) -> bool:
+        return not record.getMessage().startswith("compiler attribute 'settotalmass' is deprecated")
+
+    logging.getLogger("absl").addFilter(drop_settotalmass)
+    try:
+        dm_env = suite.load(domain, task, task_kwargs=task_kwargs, environment_kwargs=environment_kwargs)
+    finally:
+        logging.getLogger("absl").removeFilter(drop_settotalmass)
     # render_mode only marks the env; our outer wrappers implement render() with their own camera.
     env: gym.Env = DmControlCompatibilityV0(dm_env, render_mode=render_mode)
     env = ActionRepeat(env, action_repeat)

@@ -21,6 +21,7 @@ import json
 import math
 import os
 import socket
+import sys
 import time
 import zipfile
 from collections.abc import Callable, Sequence
@@ -72,10 +73,29 @@ class RayOptions:
         return max(1, math.ceil(self.cpus_per_run))
 
 
+#: Ray's switches for plain output, set (unless already set) when stdout or stderr is not a terminal: no colour codes
+#: around the ``(pid=...)`` prefix of worker lines, and no log deduplication, whose ``[repeated Nx across cluster]``
+#: notes are always coloured (a log file then holds every line).
+PLAIN_OUTPUT_VARIABLES = {"RAY_COLOR_PREFIX": "0", "RAY_DEDUP_LOGS": "0"}
+
+
+def _is_terminal(stream: Any) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or a closed stream
+        return False
+
+
 def import_ray() -> Any:
-    """:return: the ``ray`` module. :raises ImportError: one line naming the ``ray`` extra."""
+    """:return: the ``ray`` module, its worker logs plain text when written to a file or a pipe
+    (:data:`PLAIN_OUTPUT_VARIABLES`; a value the user set is kept). :raises ImportError: one line naming the ``ray``
+    extra."""
     from sb3_dbc.common.extras import require_module
 
+    if not (_is_terminal(sys.stdout) and _is_terminal(sys.stderr)):
+        # Before Ray is imported: it reads RAY_DEDUP_LOGS once, at import (RAY_COLOR_PREFIX at every printed line).
+        for name, value in PLAIN_OUTPUT_VARIABLES.items():
+            os.environ.setdefault(name, value)
     return require_module("ray", "running a sweep on Ray", "ray")
 
 
