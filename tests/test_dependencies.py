@@ -34,6 +34,31 @@ def test_progress_bars_and_analysis_packages_are_core_dependencies_and_pinned():
     assert {"rich", "tqdm", "scikit-learn", "tensorboard"} <= pinned
 
 
+def _extras_named(text: str, pattern: str, where: str) -> list[str]:
+    """The comma-separated extras that the one match of ``pattern`` (one group) names, backticks stripped."""
+    matches = re.findall(pattern, text)
+    assert len(matches) == 1, f"{where}: expected one match of {pattern!r}, found {len(matches)}"
+    return [name.strip(" `") for name in re.split(r"[,;]", matches[0]) if name.strip(" `")]
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/guides/installation.md"])
+def test_the_install_pages_name_exactly_the_extras_of_pyproject(page):
+    """One list of extras: the install command's comment names every extra of pyproject.toml once, the paragraph after
+    it says what each adds, and what ``make test`` installs is what the Makefile installs."""
+    extras = list(tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"])
+    text = (REPO / page).read_text()
+    listed = _extras_named(text, r'-e "\.\[zoo,notebooks\]"\s+# extras: ([^\n]*)', page)
+    assert sorted(listed) == sorted(extras) and len(listed) == len(set(listed)), (page, listed, extras)
+    paragraph = text[text.index("A plain `pip install -e .`") :].split("\n\n")[0]
+    assert not [name for name in extras if f"`{name}`" not in paragraph], f"{page}: extras the paragraph leaves out"
+    makefile = (REPO / "Makefile").read_text()
+    installed = _extras_named(
+        makefile, r'\$\(STAMP\):[^\n]*\n[^\n]*\n\t\$\(PIP\) install [^\n]*-e "\.\[([^\]]*)\]"', "Makefile"
+    )
+    said = _extras_named(" ".join(text.split()), r"`make test` the extras its tests need \(([^);]*)", page)
+    assert sorted(said) == sorted(installed) and set(installed) <= set(extras), (page, said, installed)
+
+
 @pytest.fixture
 def no_tensorboard(monkeypatch):
     monkeypatch.setitem(sys.modules, "tensorboard", None)  # `import tensorboard` now raises ImportError

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -26,6 +27,8 @@ from sb3_dbc.envs.registration import (  # noqa: E402
     register_env_ids,
 )
 from sb3_dbc.envs.scene_axes import DIFFICULTY_ID_INFIXES  # noqa: E402
+
+REPO = Path(__file__).resolve().parents[1]
 
 #: Blocks the zoo extra (optuna, rl_zoo3) in a fresh interpreter, so that nothing can register ids through it.
 BLOCK_ZOO = """
@@ -114,3 +117,31 @@ def test_envs_command_without_the_zoo_extra_lists_every_id():
     result = run_python(BLOCK_ZOO + "from sb3_dbc.cli import main\nmain(['envs'])\n")
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == expected_ids()
+
+
+def test_gymnasium_module_form_makes_an_id_without_importing_sb3_dbc_first():
+    """``gym.make("sb3_dbc:sb3_dbc/...")`` (documented where the ids are introduced) imports sb3_dbc itself, for a
+    script or library that only calls ``gym.make``; the plain id without the import is Gymnasium's namespace error."""
+    script = textwrap.dedent(
+        """
+        import sys
+        import gymnasium as gym
+
+        try:
+            gym.make("sb3_dbc/cartpole-swingup-v0")
+        except gym.error.NamespaceNotFound as error:
+            print("plain id:", error)
+        assert "sb3_dbc" not in sys.modules
+        env = gym.make("sb3_dbc:sb3_dbc/cartpole-swingup-v0", image_size=32, render_quality="fast")
+        obs, info = env.reset(seed=0)
+        assert obs.shape == (9, 32, 32), obs.shape
+        env.close()
+        print("OK")
+        """
+    )
+    result = run_python(script)
+    assert result.returncode == 0, result.stderr
+    assert "plain id: Namespace sb3_dbc not found" in result.stdout and result.stdout.strip().endswith("OK")
+    docs = {name: (REPO / name).read_text() for name in ("README.md", "docs/guides/environments.md")}
+    for name, text in docs.items():
+        assert 'gym.make("sb3_dbc:sb3_dbc/' in text, f"{name} does not show Gymnasium's module:id form"
