@@ -178,7 +178,7 @@ def test_sigkill_after_first_checkpoint_then_resume(tmp_path):
     assert resumed._n_updates == TOTAL - 16
     assert resumed.replay_buffer.size() == TOTAL
     assert not list(folder.glob(".step_*"))  # a write cut off by the kill was cleared by the resumed run
-    assert [s for s, _ in complete_checkpoints(folder)] == [40, 50]
+    assert [s for s, _ in complete_checkpoints(folder)] == [50, TOTAL]  # the last one at the run's end
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -219,10 +219,11 @@ def test_resumed_run_equals_uninterrupted_run_with_fresh_episode(tmp_path, kind)
 
 @pytest.fixture(scope="module")
 def written(tmp_path_factory) -> Path:
-    """A folder with complete checkpoints at steps 20 and 40 (a tiny pixel run of 50 steps)."""
+    """A folder with complete checkpoints at steps 20 and 40 (a tiny pixel run of 50 steps killed after step 40)."""
     th.set_num_threads(1)
     folder = tmp_path_factory.mktemp("written") / "checkpoints"
     pixel_model().learn(50, callback=ResumableCheckpoint(folder, save_freq=20, keep_last=None, verbose=0))
+    shutil.rmtree(folder / "step_50")  # the run's last step: a run killed before it has none
     return folder
 
 
@@ -304,20 +305,21 @@ def test_parts_from_different_steps_are_refused(tmp_path, written, part, message
 def test_keep_last_deletes_older_checkpoints_and_prints_disk_use(tmp_path, capsys):
     folder = tmp_path / "checkpoints"
     pixel_model().learn(TOTAL, callback=ResumableCheckpoint(folder, save_freq=10, keep_last=2, verbose=1))
-    assert sorted(path.name for path in folder.iterdir()) == ["step_40", "step_50"]
+    assert sorted(path.name for path in folder.iterdir()) == ["step_50", "step_60"]
     printed = capsys.readouterr().out
-    assert printed.count("Checkpoint at step") == 5
+    assert printed.count("Checkpoint at step") == 6  # steps 10 to 50, and the run's last step
     assert "replay buffer" in printed and "per transition" in printed
     # A fresh run into a folder holding checkpoints is refused: nothing of the earlier run is deleted.
     with pytest.raises(ValueError, match="already holds checkpoints of another run"):
         pixel_model().learn(20, callback=ResumableCheckpoint(folder, save_freq=10))
-    assert sorted(path.name for path in folder.iterdir()) == ["step_40", "step_50"]
+    assert sorted(path.name for path in folder.iterdir()) == ["step_50", "step_60"]
 
 
 def test_a_failed_write_keeps_the_previous_checkpoint_and_says_why(tmp_path):
     folder = tmp_path / "checkpoints"
     model = pixel_model()
-    model.learn(30, callback=ResumableCheckpoint(folder, save_freq=20, keep_last=1, verbose=0))
+    model.learn(20, callback=ResumableCheckpoint(folder, save_freq=10, keep_last=1, verbose=0))
+    model.learn(10, reset_num_timesteps=False)  # on to step 30, without checkpoints
     assert [step for step, _ in complete_checkpoints(folder)] == [20]
     model.unpicklable = threading.Lock()  # what an env holding MuJoCo objects did to a resumed CLI model
     for _ in range(2):  # a new step, then (after a good write) the same step again
@@ -434,12 +436,79 @@ def test_vecnormalize_statistics_are_restored(tmp_path):
     with open(folder / "step_20" / "vecnormalize.pkl", "rb") as file:
         saved = pickle.load(file)
     resumed_env = make_env()
-    model, _ = load_checkpoint(folder, resumed_env)
+    model, _ = load_checkpoint(folder / "step_20", resumed_env)
     # The saved statistics, then the fresh episode's first observation (VecNormalize updates them on reset).
     assert resumed_env.obs_rms.count == saved["obs_rms"].count + 1
     assert model.get_vec_normalize_env() is resumed_env
     with pytest.raises(CheckpointError, match="wrap env in VecNormalize"):
         load_checkpoint(folder, TinyStateEnv(max_steps=15))
+
+
+def snapshot(folder: Path, leave_out: tuple[str, ...] = ()) -> dict[str, tuple[int, bytes]]:
+    """Every file under ``folder`` (but those named ``leave_out``) with its modification time and content."""
+    return {
+        str(path.relative_to(folder)): (path.stat().st_mtime_ns, path.read_bytes())
+        for path in sorted(folder.rglob("*"))
+        if path.is_file() and path.name not in leave_out
+    }
+
+
+class StopAt(BaseCallback):
+    """Stop ``learn`` (a callback returning False) once the run reaches ``step``."""
+
+    def __init__(self, step: int) -> None:
+        super().__init__()
+        self.step = step
+
+    def _on_step(self) -> bool:
+        return self.model.num_timesteps < self.step
+
+
+def test_a_finished_run_is_not_resumed_and_nothing_in_its_folder_changes(tmp_path):
+    folder = tmp_path / "checkpoints"
+    model = pixel_model()
+    model.learn(TOTAL, callback=ResumableCheckpoint(folder, save_freq=25, keep_last=2, verbose=0))
+    # The run's last step gets a checkpoint: the folder itself says that the run reached its total.
+    assert [step for step, _ in complete_checkpoints(folder)] == [50, TOTAL]
+    before = snapshot(folder)
+    for path in (folder, folder / "step_50"):  # the folder, or an older checkpoint in it
+        with pytest.warns(UserWarning, match=rf"^{re.escape(str(folder))}: the run already finished at step {TOTAL} "):
+            resumed = sb3_dbc.resume(path, pixel_env())
+        assert snapshot(folder) == before  # nothing trained, nothing written or deleted
+        assert resumed.num_timesteps == TOTAL
+        assert_same_training_state(resumed, model)  # the final model, as the run ended
+    # An older checkpoint, asked for without writing checkpoints: it is trained from, and still nothing changes.
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        branch = sb3_dbc.resume(folder / "step_50", pixel_env(), checkpoint=False)
+    assert branch.num_timesteps == TOTAL and branch._n_updates == model._n_updates
+    assert snapshot(folder) == before
+
+
+def test_a_run_stopped_before_its_total_is_not_finished(tmp_path):
+    folder = tmp_path / "checkpoints"
+    pixel_model().learn(TOTAL, callback=[ResumableCheckpoint(folder, save_freq=25, verbose=0), StopAt(40)])
+    assert [step for step, _ in complete_checkpoints(folder)] == [25]  # no checkpoint at the step it stopped at
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "already finished"
+        resumed = sb3_dbc.resume(folder, pixel_env())
+    assert resumed.num_timesteps == TOTAL
+    assert [step for step, _ in complete_checkpoints(folder)] == [50, TOTAL]
+
+
+def test_a_final_checkpoint_that_cannot_be_written_warns_and_the_run_still_ends(tmp_path):
+    class LockAtTheEnd(BaseCallback):
+        def _on_step(self) -> bool:
+            if self.model.num_timesteps == TOTAL:  # after the last step: only the final checkpoint is left to write
+                self.model.unpicklable = threading.Lock()
+            return True
+
+    folder = tmp_path / "checkpoints"
+    model = pixel_model()
+    with pytest.warns(UserWarning, match=f"reached its total of {TOTAL} steps, but its final checkpoint could not be"):
+        model.learn(TOTAL, callback=[ResumableCheckpoint(folder, save_freq=25, keep_last=2, verbose=0), LockAtTheEnd()])
+    assert model.num_timesteps == TOTAL
+    assert [step for step, _ in complete_checkpoints(folder)] == [25, 50]
 
 
 def test_bad_arguments_name_the_value(tmp_path):
@@ -496,6 +565,36 @@ def test_cli_killed_run_resumes_in_the_same_folder(tmp_path):
         assert evaluations["timesteps"].tolist() == [20, 40, 60]  # appended after the checkpoint's, not restarted
     monitor = (run / "0.monitor.csv").read_text().splitlines()[2:]
     assert sum(int(row.split(",")[1]) for row in monitor) <= 60
+
+
+def test_cli_resume_of_a_finished_run_says_so_and_changes_nothing(tmp_path, capsys):
+    from cli_fixtures import ENV_ID, TINY_ENTRY, write_config
+
+    from sb3_dbc.cli import main
+
+    config = write_config(tmp_path / "tiny.yml", {ENV_ID: {**TINY_ENTRY, "n_timesteps": TOTAL, "learning_starts": 20}})
+    logs = tmp_path / "logs"
+    args = ["train", "--env", ENV_ID, "-conf", config, "-f", str(logs), "--eval-freq", "20", "--eval-episodes", "1"]
+    assert main([*args, "--seed", "3", "--num-threads", "1", "--checkpoint-freq", "25"]) == 0
+    run = logs / "dbcsac" / "sb3_dbc-cartpole-swingup-ideal_gas-v0_1"
+    assert [step for step, _ in complete_checkpoints(run / "checkpoints")] == [50, TOTAL]
+    capsys.readouterr()
+    line = f"{run}: the run already finished at step {TOTAL} (its n_timesteps: {TOTAL}); nothing to resume, nothing changed"
+    for written_before_final_checkpoints in (False, True):
+        if written_before_final_checkpoints:
+            # A run of an older sb3-dbc has no checkpoint at its last step: its final model says that it finished.
+            shutil.rmtree(run / "checkpoints" / f"step_{TOTAL}")
+        before = snapshot(run)
+        for given in (run, run / "checkpoints"):
+            assert main(["train", "--resume", str(given)]) == 0
+            captured = capsys.readouterr()
+            assert captured.out.strip() == line and not captured.err
+            assert snapshot(run) == before  # no model, evaluation, monitor file or checkpoint rewritten
+    # -n cannot change the total a resumed run continues to (it was ignored).
+    assert main(["train", "--resume", str(run), "-n", "100"]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith(f"sb3-dbc train: error: --resume {run} -n 100: a resumed run continues to the n_timesteps")
+    assert f"it was started with ({TOTAL})" in error and len(error.splitlines()) == 1
 
 
 def _train_until_killed(args, env, kill_after=None, delay=0.0):

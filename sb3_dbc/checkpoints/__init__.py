@@ -36,7 +36,9 @@ from sb3_dbc.checkpoints.layout import (
     PARTS,
     CheckpointError,
     complete_checkpoints,
+    finished_run,
     latest_checkpoint,
+    saved_counters,
 )
 from sb3_dbc.checkpoints.loading import load_checkpoint, resume
 from sb3_dbc.checkpoints.randomness import episode_seed, random_states, restore_random_states, start_fresh_episode
@@ -51,11 +53,13 @@ __all__ = [
     "ResumableCheckpoint",
     "complete_checkpoints",
     "episode_seed",
+    "finished_run",
     "latest_checkpoint",
     "load_checkpoint",
     "random_states",
     "restore_random_states",
     "resume",
+    "saved_counters",
     "start_fresh_episode",
     "write_checkpoint",
 ]

@@ -1,4 +1,5 @@
-"""The layout of a checkpoint folder: its parts, its manifest, and which ``step_<N>`` folders are complete."""
+"""The layout of a checkpoint folder: its parts, its manifest, which ``step_<N>`` folders are complete, and whether the
+run they belong to finished."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import json
 import os
 from pathlib import Path
 from typing import Any
+
+from sb3_dbc.objective_sac.saving import read_saved_data
 
 __all__ = [
     "BUFFER_STEP_ATTRIBUTE",
@@ -15,8 +18,10 @@ __all__ = [
     "STEP_PREFIX",
     "CheckpointError",
     "complete_checkpoints",
+    "finished_run",
     "latest_checkpoint",
     "read_manifest",
+    "saved_counters",
     "step_of",
 ]
 
@@ -115,3 +120,53 @@ def latest_checkpoint(folder: str | os.PathLike) -> Path:
         f"Cannot resume from {str(folder)!r}: it {what}. Checkpoints are the step_<N> folders written by "
         "sb3_dbc.ResumableCheckpoint (or sb3-dbc train --checkpoint-freq)"
     )
+
+
+def saved_counters(path: str | os.PathLike) -> dict[str, int] | None:
+    """The counters a model zip written by SB3's ``save()`` holds, read from its JSON ``data`` entry (nothing is
+    unpickled): ``num_timesteps``, ``n_updates`` and ``n_envs``.
+
+    :param path: the zip (with or without ``.zip``)
+    :return: the counters, or ``None`` if there is no such file or it is not a readable model zip
+    """
+    path = Path(path)
+    if not (path.is_file() or path.with_name(f"{path.name}.zip").is_file()):
+        return None
+    try:
+        data, _ = read_saved_data(path)
+    except ValueError:  # truncated or not a model zip: it says nothing about the run
+        return None
+    counters = {
+        "num_timesteps": data.get("num_timesteps"),
+        "n_updates": data.get("_n_updates", 0),
+        "n_envs": data.get("n_envs", 1),
+    }
+    if not all(isinstance(value, int) for value in counters.values()):
+        return None
+    return counters
+
+
+def finished_run(folder: str | os.PathLike, final_model: str | os.PathLike | None = None) -> tuple[int, int] | None:
+    """Whether the run that wrote the checkpoints in ``folder`` reached its requested total.
+
+    A run that reaches its total writes a checkpoint at its last step (:class:`~sb3_dbc.ResumableCheckpoint`), so its
+    newest checkpoint is at or beyond the ``total_timesteps`` in its manifest. A run without that checkpoint (written
+    by an earlier version, or whose last write failed) is recognised by ``final_model``, the model the run saved when
+    it ended, if its ``num_timesteps`` reached that total (a run stopped early saves fewer).
+
+    :param folder: the checkpoint folder
+    :param final_model: the model zip the run saves at its end (``sb3-dbc train``'s ``<run>/<env>.zip``), if known
+    :return: ``(step, total)``: the step it ended at and its requested total; ``None`` if it did not finish (or holds
+        no complete checkpoint)
+    """
+    found = complete_checkpoints(folder)
+    if not found:
+        return None
+    manifest = read_manifest(found[-1][1])
+    step, total = int(manifest["step"]), int(manifest["total_timesteps"])
+    if step >= total:
+        return step, total
+    counters = None if final_model is None else saved_counters(final_model)
+    if counters is not None and counters["num_timesteps"] >= total:
+        return counters["num_timesteps"], total
+    return None

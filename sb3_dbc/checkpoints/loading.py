@@ -13,7 +13,15 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback
 
-from sb3_dbc.checkpoints.layout import BUFFER_STEP_ATTRIBUTE, PARTS, CheckpointError, latest_checkpoint, read_manifest, step_of
+from sb3_dbc.checkpoints.layout import (
+    BUFFER_STEP_ATTRIBUTE,
+    PARTS,
+    CheckpointError,
+    finished_run,
+    latest_checkpoint,
+    read_manifest,
+    step_of,
+)
 from sb3_dbc.checkpoints.randomness import restore_random_states, start_fresh_episode
 from sb3_dbc.checkpoints.writing import ResumableCheckpoint
 from sb3_dbc.common.checks import ArgumentTypeError
@@ -119,6 +127,13 @@ def resume(
     ``reset_num_timesteps=False``: ``num_timesteps``, ``_episode_num``, the update counter and the tensorboard run
     continue.
 
+    A run that already reached its total (its newest checkpoint is at its last step, which
+    :class:`~sb3_dbc.ResumableCheckpoint` writes when a run ends there) is not trained again: a warning names the
+    folder and the step, nothing in ``folder`` changes, and the model of that last checkpoint is returned, also when
+    an older ``step_<N>`` of the run is given (with ``checkpoint=False``, which writes nothing, that older checkpoint is
+    trained from). Folders written before that last checkpoint existed cannot tell: their run is trained again from
+    its newest checkpoint, writing new checkpoints into ``folder``; nothing else is touched.
+
     :param folder: the folder given to :class:`ResumableCheckpoint` (or one ``step_<N>`` checkpoint in it)
     :param env: the training environment, built as for the original run
     :param algorithm: the class to load with (``None``: the class that wrote the checkpoint)
@@ -134,9 +149,18 @@ def resume(
     path = Path(folder)
     if step_of(path) is not None:
         path = path.parent
-    model, manifest = load_checkpoint(folder, env, algorithm=algorithm, device=device, **load_kwargs)
+    # A finished run is loaded from its last checkpoint, even if an older one was given, unless nothing is written
+    # into its folder (checkpoint=False: training again from the given checkpoint changes nothing there).
+    finished = finished_run(path) is not None and (checkpoint or step_of(Path(folder)) is None)
+    model, manifest = load_checkpoint(path if finished else folder, env, algorithm=algorithm, device=device, **load_kwargs)
     remaining = manifest["total_timesteps"] - int(model.num_timesteps)
     if remaining <= 0:
+        warnings.warn(
+            f"{path}: the run already finished at step {int(model.num_timesteps)} (its total_timesteps: "
+            f"{manifest['total_timesteps']}); nothing to resume: its last checkpoint's model is returned, nothing is "
+            "trained or written",
+            stacklevel=2,
+        )
         return model
     callbacks = [] if callback is None else (list(callback) if isinstance(callback, list) else [callback])
     settings = manifest["extra"].get("callback")

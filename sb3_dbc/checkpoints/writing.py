@@ -206,11 +206,15 @@ def _install(temporary: Path, final: Path) -> None:
 
 
 class ResumableCheckpoint(BaseCallback):
-    """Write a resumable checkpoint (:mod:`sb3_dbc.checkpoints`) every ``save_freq`` environment steps.
+    """Write a resumable checkpoint (:mod:`sb3_dbc.checkpoints`) every ``save_freq`` environment steps, and one at the
+    last step of a run that reaches its total.
 
     Pass it to ``learn``; after a kill, :func:`sb3_dbc.resume` continues from the newest complete one. A checkpoint
     is written at the start of a rollout, after the previous ``train()`` call, so that the model, its update
-    counter, ``num_timesteps`` and the replay buffer describe the same moment.
+    counter, ``num_timesteps`` and the replay buffer describe the same moment. The checkpoint at the end marks the
+    run as finished: resuming it trains nothing and changes nothing (:func:`~sb3_dbc.checkpoints.finished_run`). A
+    ``learn`` stopped early (a callback returning ``False``, Ctrl-C) writes none. If that last write fails, a warning
+    says so and the run still ends normally (its model is not lost to a full disk).
 
     :param folder: where the ``step_<N>`` folders go (created if needed)
     :param save_freq: environment steps (summed over the envs) between checkpoints
@@ -255,18 +259,36 @@ class ResumableCheckpoint(BaseCallback):
                 "or give this run an empty folder (nothing is deleted)"
             )
 
+    def _write(self, step: int) -> None:
+        settings = {"save_freq": self.save_freq, "keep_last": self.keep_last, "verbose": self.verbose}
+        write_checkpoint(
+            self.model,  # type: ignore[arg-type]
+            self.folder,
+            keep_last=self.keep_last,
+            verbose=self.verbose,
+            extra={**self.extra, "callback": settings},
+        )
+        self._last_step = step
+
     def _on_rollout_start(self) -> None:
         step = int(self.model.num_timesteps)
         if step // self.save_freq > self._last_step // self.save_freq:
-            settings = {"save_freq": self.save_freq, "keep_last": self.keep_last, "verbose": self.verbose}
-            write_checkpoint(
-                self.model,  # type: ignore[arg-type]
-                self.folder,
-                keep_last=self.keep_last,
-                verbose=self.verbose,
-                extra={**self.extra, "callback": settings},
+            self._write(step)
+
+    def _on_training_end(self) -> None:
+        # The run's last step, when it reached its total (rl_zoo3 may call this twice, and after a Ctrl-C).
+        step, total = int(self.model.num_timesteps), int(self.model._total_timesteps)
+        if step < total or step == self._last_step:
+            return
+        try:
+            self._write(step)
+        except CheckpointWriteError as error:
+            # Training is over: raising would lose the model the caller is about to save.
+            warnings.warn(
+                f"The run reached its total of {total} steps, but its final checkpoint could not be written ({error}). "
+                "Resuming the run would train again from its newest checkpoint",
+                stacklevel=2,
             )
-            self._last_step = step
 
     def _on_step(self) -> bool:
         return True
