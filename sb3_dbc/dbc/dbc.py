@@ -57,6 +57,11 @@ class DBCSAC(ObjectiveSAC):
     :param inverse_dynamics_coef: weight of robust DBC's inverse-dynamics loss, the MSE of an
         :class:`~sb3_dbc.objectives.networks.InverseDynamicsModel` predicting the replay action from ``(z, next_z)``
         (gradient to the encoder through ``z``; logged as ``train/inverse_dynamics_loss``); 0: off
+    :param bisim_reward_norm: ``None`` (the bisimulation target's rewards as they are) or ``"running"``: the rewards
+        divided by a running scale of their batch standard deviation and weighted by ``1 - c`` (Ferns et al.'s reward
+        weight), so that the target's fixed point is the normalised reward range, a few units, at any action repeat
+        and discount (:func:`~sb3_dbc.objectives.distances.normalized_bisim_rewards`; logged as
+        ``train/bisim_reward_scale``)
     :param kwargs: :class:`~sb3_dbc.ObjectiveSAC`'s keyword arguments (SAC's, and its own: schedule, optimizer groups,
         compute, augmentation), except ``objective`` and ``objective_kwargs``
     """
@@ -78,6 +83,7 @@ class DBCSAC(ObjectiveSAC):
         detach_dynamics: bool = False,
         bisim_discount: float | None = None,
         inverse_dynamics_coef: float = 0.0,
+        bisim_reward_norm: str | None = None,
         **kwargs: Any,
     ) -> None:
         if bisim_discount is not None:
@@ -88,4 +94,5 @@ class DBCSAC(ObjectiveSAC):
     def _objective_kwargs(self) -> dict[str, Any]:
         kwargs = super()._objective_kwargs()
         bisim_discount = kwargs.pop("bisim_discount")  # the objective's discount, gamma unless given
-        return {**kwargs, "discount": self.gamma if bisim_discount is None else bisim_discount}
+        reward_norm = kwargs.pop("bisim_reward_norm")
+        return {**kwargs, "discount": self.gamma if bisim_discount is None else bisim_discount, "reward_norm": reward_norm}

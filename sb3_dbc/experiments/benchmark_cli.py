@@ -143,7 +143,7 @@ def collect_results(grid: BenchmarkGrid, args: argparse.Namespace) -> tuple[list
     return results, (time.perf_counter() - start) / 60
 
 
-def write_summary(output: Path, text: str, data: dict[str, Any], stem: str = "summary") -> list[Path]:
+def write_summary(output: Path, text: str, data: dict[str, Any] | list[Any], stem: str = "summary") -> list[Path]:
     """Write ``<stem>.md`` (``text``) and ``<stem>.json`` (``data``) into ``output``; return both paths."""
     output.mkdir(parents=True, exist_ok=True)
     markdown, summary = output / f"{stem}.md", output / f"{stem}.json"

@@ -128,6 +128,28 @@ METHODS: dict[str, tuple[str, str, dict[str, Any]]] = {
             "policy_kwargs": {**DRQ_KWARGS["policy_kwargs"], "squash_log_det": "exact"},
         },
     ),
+    # DrQ + bisimulation (zoo_configs/drq_bisim.yml): DrQ's whole recipe (DRQ_KWARGS) under DBCSAC's objective, in
+    # three variants that each bring the bisimulation target within reach of DrQ's tanh latent (its L1 distances are
+    # at most 2 * 50): DBC's target asks max |r_i - r_j| / (1 - c), 800 at cartpole's action repeat 8 and c = 0.99
+    # (benchmarks/bisim_scale.py: about 70 times the latent's starting scale). benchmarks/bisim_vs_drq.py chooses
+    # one on the training clips only.
+    # A shorter horizon: bisim discount 0.5 bounds the fixed point by 2 * max |r_i - r_j| (16 here); the project's
+    # best bisimulation setting in the invariance study and on the PlaNet grid (dbcsac_c05_shift).
+    "drq_bisim_c05": ("DBCSAC", "DrQ + bisimulation, bisim discount 0.5", {**DRQ_KWARGS, "bisim_discount": 0.5}),
+    # Normalised rewards: the reward gaps over a running reward scale, weighted by 1 - c as in Ferns et al.'s metric,
+    # so the fixed point is the normalised reward range at any action repeat and discount (c stays gamma).
+    "drq_bisim_norm": (
+        "DBCSAC",
+        "DrQ + bisimulation, normalised reward gaps",
+        {**DRQ_KWARGS, "bisim_reward_norm": "running"},
+    ),
+    # SimSR's cosine form: a distance bounded by 2 that no latent scale inflates, compared on the target encoder's
+    # sampled next latents; its reward gaps normalised as drq_bisim_norm's so that the target fits the bound.
+    "drq_bisim_simsr": (
+        "DBCSAC",
+        "DrQ + bisimulation, SimSR's cosine distance, normalised reward gaps",
+        {**DRQ_KWARGS, "bisim_distance": "simsr", "bisim_reward_norm": "running"},
+    ),
     # Robust DBC as published (zoo_configs/dbcsac_robust_published.yml), its method-defining settings only: the
     # scaffold's batch, widths and rates stay those of every other method.
     "dbcsac_robust_published": (

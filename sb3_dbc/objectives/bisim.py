@@ -10,7 +10,14 @@ from torch.nn import functional as F
 from sb3_dbc.common.checks import check_bool, check_choice, check_keys, check_number
 from sb3_dbc.losses import reward_loss, transition_loss
 from sb3_dbc.objectives.base import AuxiliaryObjective, LatentBatch
-from sb3_dbc.objectives.distances import BISIM_DISTANCES, max_norm_project, prediction_error
+from sb3_dbc.objectives.distances import (
+    BISIM_DISTANCES,
+    BISIM_REWARD_NORMS,
+    max_norm_project,
+    normalized_bisim_rewards,
+    prediction_error,
+    update_running_scale,
+)
 from sb3_dbc.objectives.networks import InverseDynamicsModel, RewardDecoder, make_transition_model
 
 
@@ -37,6 +44,12 @@ class BisimulationObjective(AuxiliaryObjective):
       detached) to the rewards of ``J``'s target, so states still differ where the reward is flat. The critic's
       rewards stay the environment's.
 
+    ``reward_norm="running"`` normalises the reward term of ``J``'s target: the rewards (with any intrinsic reward)
+    divided by a running scale, the mean then moving average of the batches' reward standard deviations (a buffer,
+    ``reward_scale``, saved with the model, updated in training mode only; logged as ``bisim_reward_scale``), and
+    weighted by ``1 - discount`` (:func:`~sb3_dbc.objectives.distances.normalized_bisim_rewards`). The target's fixed
+    point is then the normalised reward range whatever the action repeat and the discount.
+
     Two more options:
 
     - ``detach_dynamics``: the transition and reward losses read ``z.detach()``, so only the critic's TD loss and
@@ -60,6 +73,7 @@ class BisimulationObjective(AuxiliaryObjective):
     :param discount: the bisimulation discount (DBCSAC passes ``gamma``)
     :param latent_max_norm: radius of the max-norm projection, or ``None`` (off)
     :param intrinsic_reward_coef: weight of the intrinsic reward in ``J``'s target (0: off)
+    :param reward_norm: ``None`` (the rewards as they are) or ``"running"`` (see above)
     :param detach_dynamics: train the dynamics model and reward decoder on ``z.detach()`` (no encoder gradient)
     :param inverse_dynamics_coef: weight of the inverse-dynamics loss (0: off, and no network is built)
     :param hidden_dim: hidden width of the dynamics model, reward decoder and inverse-dynamics model
@@ -83,6 +97,7 @@ class BisimulationObjective(AuxiliaryObjective):
         hidden_dim: int = 512,
         detach_dynamics: bool = False,
         inverse_dynamics_coef: float = 0.0,
+        reward_norm: str | None = None,
     ) -> None:
         super().__init__(latent_dim, action_space, observation_space)
         self.distance = BISIM_DISTANCES[check_choice("bisim_distance", bisim_distance, BISIM_DISTANCES)]
@@ -101,6 +116,11 @@ class BisimulationObjective(AuxiliaryObjective):
                 raise ValueError(f"latent_max_norm has no effect with bisim_distance={bisim_distance!r} (it ignores norms)")
         self.latent_max_norm = None if latent_max_norm is None else float(latent_max_norm)
         self.intrinsic_reward_coef = check_number("intrinsic_reward_coef", intrinsic_reward_coef, 0)
+        self.reward_norm = check_choice("bisim_reward_norm", reward_norm, BISIM_REWARD_NORMS)
+        if self.reward_norm == "running":
+            # Buffers (saved with the policy) only when used, so that models saved without the option still load.
+            self.register_buffer("reward_scale", th.zeros((), dtype=th.float64))
+            self.register_buffer("reward_scale_updates", th.zeros((), dtype=th.int64))
         self.transition_model = make_transition_model(transition_model, latent_dim, self.action_dim, ensemble_size, hidden_dim)
         self.reward_decoder = RewardDecoder(latent_dim, hidden_dim)
         self.detach_dynamics = check_bool("detach_dynamics", detach_dynamics)
@@ -121,6 +141,9 @@ class BisimulationObjective(AuxiliaryObjective):
             intrinsic = prediction_error(mu.detach(), batch.next_z).reshape(rewards.shape)
             rewards = rewards + self.intrinsic_reward_coef * intrinsic
             metrics["intrinsic_reward"] = intrinsic.mean()
+        if self.reward_norm == "running":
+            rewards = self._normalized_rewards(rewards.detach())
+            metrics["bisim_reward_scale"] = self.reward_scale.detach().float()
         bisim = self._bisimulation_term(batch, rewards, mu.detach(), sigma.detach())  # zbar: no gradient in the target
         loss = self.bisim_coef * bisim + transition + reward
         if self.inverse_dynamics is not None:
@@ -135,6 +158,14 @@ class BisimulationObjective(AuxiliaryObjective):
             "reward_loss": reward.detach(),
             **metrics,
         }
+
+    def _normalized_rewards(self, rewards: th.Tensor) -> th.Tensor:
+        """``J``'s rewards under ``reward_norm="running"``; in training mode, first fold this batch into the scale."""
+        if self.training:
+            batch_scale = rewards.float().std() if rewards.numel() > 1 else rewards.new_zeros(())
+            self.reward_scale.copy_(update_running_scale(self.reward_scale, self.reward_scale_updates, batch_scale))
+            self.reward_scale_updates.add_(1)
+        return normalized_bisim_rewards(rewards, self.reward_scale, self.discount)
 
     def _project(self, z: th.Tensor) -> th.Tensor:
         if self.latent_max_norm is None:

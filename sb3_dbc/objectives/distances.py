@@ -17,6 +17,12 @@ one entry and its test.
 - Robust DBC (Kemertas & Aumentado-Armstrong, NeurIPS 2021, https://arxiv.org/abs/2110.14096): a max-norm
   projection of the latents, so learned distances stay bounded (:func:`max_norm_project`).
 
+The reward term of every target may be normalised (:data:`BISIM_REWARD_NORMS`, :func:`normalized_bisim_rewards`):
+with ``"running"`` the rewards are divided by a running scale (:func:`update_running_scale`) and weighted by
+``1 - c``, the reward weight of Ferns et al.'s bisimulation metric ``(1 - c) |r_x - r_y| + c W(x', y')``. The fixed
+point of the target is then the normalised reward range (a few units), whatever the action repeat and the
+discount, instead of ``max |r_x - r_y| / (1 - c)`` (800 at cartpole's action repeat 8 and ``c = 0.99``).
+
 All losses here are the squared gap averaged over pairs, as DBC's (the MICo and SimSR code use a Huber loss);
 next latents are passed in by the caller, detached, so the targets carry no gradient.
 """
@@ -33,6 +39,7 @@ from sb3_dbc.losses import batch_discount, bisimulation_loss, check_pairs, safe_
 
 __all__ = [
     "BISIM_DISTANCES",
+    "BISIM_REWARD_NORMS",
     "NEXT_LATENTS",
     "BisimDistance",
     "angular_distance",
@@ -41,8 +48,10 @@ __all__ = [
     "max_norm_project",
     "mico_distance",
     "mico_loss",
+    "normalized_bisim_rewards",
     "prediction_error",
     "simsr_loss",
+    "update_running_scale",
 ]
 
 #: Guards the cosine against a zero-norm latent (MICo's code uses the same constant).
@@ -158,6 +167,43 @@ def simsr_loss(
     next_distance = cosine_distance(next_i, next_j)
     target = reward_scale * _reward_gap(r_i, r_j, z_i.shape[0]) + batch_discount(discount, z_i) * next_distance
     return (cosine_distance(z_i, z_j) - target).pow(2).mean()
+
+
+#: The accepted ``bisim_reward_norm`` values: None (the rewards as they are, DBC's target) or ``"running"``.
+BISIM_REWARD_NORMS = (None, "running")
+#: Weight of a new batch in the running reward scale once the running mean has seen ``1 / momentum`` batches.
+RUNNING_SCALE_MOMENTUM = 0.01
+#: The smallest running scale divided by (a guard for rewards that have not varied yet).
+MIN_REWARD_SCALE = 1e-4
+
+
+def update_running_scale(
+    scale: th.Tensor, updates: th.Tensor, batch_scale: th.Tensor, momentum: float = RUNNING_SCALE_MOMENTUM
+) -> th.Tensor:
+    """The running reward scale after one more batch: the plain mean of the batches' scales over the first
+    ``1 / momentum`` batches, then an exponential moving average with weight ``momentum`` (the mean start removes the
+    EMA's bias towards its zero initial value). Tensors throughout, so that a GPU step waits for no value.
+
+    :param scale: the running scale so far, a 0-d tensor (anything when ``updates == 0``)
+    :param updates: how many batches it has seen, a 0-d integer tensor
+    :param batch_scale: this batch's scale (the standard deviation of its rewards), a 0-d tensor
+    :param momentum: the EMA's weight of a new batch, in (0, 1]
+    :return: the new running scale, a 0-d tensor of ``scale``'s dtype
+    """
+    weight = (1.0 / (updates + 1).to(scale.dtype)).clamp(min=momentum)
+    return (1.0 - weight) * scale + weight * batch_scale.to(scale.dtype)
+
+
+def normalized_bisim_rewards(rewards: th.Tensor, scale: th.Tensor, discount: float | th.Tensor) -> th.Tensor:
+    """The rewards that enter the bisimulation target under ``bisim_reward_norm="running"``:
+    ``(1 - discount) * rewards / max(scale, MIN_REWARD_SCALE)``.
+
+    :param rewards: rewards (B, 1) or (B,)
+    :param scale: the running reward scale (:func:`update_running_scale`), a 0-d tensor
+    :param discount: the target's discount ``c``, a float or a tensor shaped like ``rewards``
+    :return: a tensor shaped like ``rewards``, of its dtype
+    """
+    return (1.0 - discount) * rewards / scale.clamp(min=MIN_REWARD_SCALE).to(rewards.dtype)
 
 
 def max_norm_project(z: th.Tensor, max_norm: float, ord: int = 2) -> th.Tensor:
