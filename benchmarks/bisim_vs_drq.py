@@ -104,7 +104,8 @@ def make_specs(args: argparse.Namespace) -> list[RunSpec]:
     steps = args.env_steps // ACTION_REPEAT
     eval_freq = max(1, args.eval_every // ACTION_REPEAT)
     specs = []
-    for size, setting, method, seed in itertools.product(args.image_sizes, settings, methods, args.seeds):
+    # Seed by seed, every method within a seed: a grid cut short holds comparable runs of every method.
+    for size, setting, seed, method in itertools.product(args.image_sizes, settings, args.seeds, methods):
         env_kwargs = {"image_size": size, "action_repeat": ACTION_REPEAT, "frame_stack": 3, **SETTINGS[setting]}
         own = METHOD_KWARGS.get(method, {})
         model_kwargs: dict[str, Any] = {
