@@ -9,6 +9,8 @@ import inspect
 import io
 import json
 import pickle
+import re
+import shlex
 import shutil
 import sys
 import warnings
@@ -32,8 +34,18 @@ from sb3_dbc.baselines import BASELINES, CastroBisimSAC, ContrastiveSAC, DeepMDP
 from sb3_dbc.cli import main
 from sb3_dbc.common.checks import ArgumentTypeError
 from sb3_dbc.common.precision import bf16_supported
+from sb3_dbc.envs.dmc import make_dmc_env
 from sb3_dbc.objective_sac import DBCPolicy, MlpPolicy, MultiInputPolicy
-from sb3_dbc.sharing import ExportError, allowed_classes, evaluate_exported, exported_vec_normalize, read_config
+from sb3_dbc.sharing import (
+    ExportError,
+    UnusualImportsError,
+    allowed_classes,
+    evaluate_exported,
+    export_run,
+    exported_vec_normalize,
+    read_config,
+)
+from sb3_dbc.sharing.config import manifest_bytes
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -98,7 +110,8 @@ def test_every_method_round_trips_and_resumes_training(algo, kwargs, tmp_path):
     obs = observations(TinyImageEnv(size=24))
     expected = model.predict(obs, deterministic=True)[0]
     folder = export_policy(model, tmp_path / "out")
-    assert sorted(path.name for path in folder.iterdir()) == ["README.md", "config.json", "model.safetensors"]
+    files = ["README.md", "config.json", "manifest.json", "model.safetensors"]
+    assert sorted(path.name for path in folder.iterdir()) == files
 
     policy = load_policy(folder, device="cpu")
     assert type(policy) is type(model.policy) and not policy.training
@@ -214,11 +227,12 @@ def test_bfloat16_weights_load_in_float32_and_predict_as_the_float32_path(tmp_pa
     tensors = {name: t.bfloat16() for name, t in safetensors_load((folder / "model.safetensors").read_bytes()).items()}
     data = safetensors_save(tensors)
     (folder / "model.safetensors").write_bytes(data)
-    config = read_config(folder)
+    config = json.loads((folder / "config.json").read_text())
     config["weights"].update(bytes=len(data), sha256=hashlib.sha256(data).hexdigest())
     for entry in config["weights"]["tensors"].values():
         entry["dtype"] = "bfloat16"
     (folder / "config.json").write_text(json.dumps(config))
+    _reseal(folder)
     policy = load_policy(folder)
     assert all(p.dtype == th.float32 for p in policy.parameters())
     np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], expected)
@@ -296,15 +310,18 @@ def test_config_is_plain_json_and_the_card_says_what_was_trained(tmp_path):
 
 
 def test_the_env_id_and_kwargs_come_from_a_gym_made_env(tmp_path):
-    model = EncoderSAC("CnnPolicy", gym.make(TEST_ENV_ID), **small())
+    model = EncoderSAC("CnnPolicy", gym.make(TEST_ENV_ID, size=32), **small())
     folder = export_policy(model, tmp_path / "out")
-    assert read_config(folder)["env"] == {"id": TEST_ENV_ID, "kwargs": {"size": 24}, "distractor": {}, "action_repeat": None}
+    # The kwargs given over the id's registered ones (its size=24), as rl_zoo3's env_kwargs are.
+    assert read_config(folder)["env"] == {"id": TEST_ENV_ID, "kwargs": {"size": 32}, "distractor": {}, "action_repeat": None}
     result = evaluate_exported(folder, n_episodes=2, seed=5)  # the env made from the folder's id and kwargs
     assert result["lengths"] == [25, 25] and result == evaluate_exported(folder, n_episodes=2, seed=5)
-    with pytest.raises(ValueError, match="give env or env_kwargs, not both"):
+    assert evaluate_exported(folder, TEST_ENV_ID, n_episodes=2, seed=5) == result  # an id: with the folder's kwargs
+    with pytest.raises(ValueError, match="give an env or env_kwargs, not both"):
         evaluate_exported(folder, TinyImageEnv(), env_kwargs={"size": 24})
-    with pytest.raises(ExportError, match=r"the env gives observations Box\(0, 255, \(9, 32, 32\), uint8\)"):
-        evaluate_exported(folder, env_kwargs={"size": 32})
+    with pytest.raises(ExportError, match=r"the env gives observations Box\(0, 255, \(9, 24, 24\), uint8\)"):
+        evaluate_exported(folder, env_kwargs={"size": 24})
+    assert read_config(export_policy(model, tmp_path / "same", env_kwargs={"size": 24}))["env"]["kwargs"] == {"size": 24}
 
 
 def test_export_refuses_bad_input_and_writes_nothing(exported, tmp_path):
@@ -367,10 +384,17 @@ def test_float64_policies_are_refused(tmp_path):
 # ----------------------------------------------------------------------------------------------------------------
 
 
+def _reseal(folder):
+    """Rewrite ``manifest.json`` for the files as they are now, as a tamperer can: the checks behind it are reached."""
+    names = [entry["file"] for entry in json.loads((folder / "manifest.json").read_text())["files"]]
+    (folder / "manifest.json").write_bytes(manifest_bytes({name: (folder / name).read_bytes() for name in names}))
+
+
 def _edit_config(folder, edit):
     config = json.loads((folder / "config.json").read_text())
     edit(config)
     (folder / "config.json").write_text(json.dumps(config))
+    _reseal(folder)
 
 
 def _refused(folder, match, tmp_path):
@@ -436,22 +460,128 @@ def test_truncated_tampered_and_incomplete_folders_are_refused(copy_of, tmp_path
     weights = copy_of / "model.safetensors"
     data = weights.read_bytes()
     weights.write_bytes(data[: len(data) // 2])
-    _refused(copy_of, rf"has {len(data) // 2} bytes, config.json says {len(data)}: the file is truncated", tmp_path)
+    _refused(copy_of, rf"has {len(data) // 2} bytes, manifest.json says {len(data)}: the file is truncated", tmp_path)
     tampered = bytearray(data)
     tampered[-5] ^= 0xFF
     weights.write_bytes(bytes(tampered))
+    _refused(copy_of, "model.safetensors does not match its sha256 in manifest.json: the file was changed", tmp_path)
+    # The weights' own size and sha256 in config.json, behind a manifest rewritten to match:
+    _reseal(copy_of)
     _refused(copy_of, "model.safetensors does not match the sha256 in config.json: the file was changed or damaged", tmp_path)
+    weights.write_bytes(data[: len(data) // 2])
+    _reseal(copy_of)
+    _refused(copy_of, rf"has {len(data) // 2} bytes, config.json says {len(data)}: the file is truncated", tmp_path)
     weights.unlink()
-    _refused(copy_of, "has no model.safetensors: the folder is incomplete", tmp_path)
+    _refused(copy_of, "has no model.safetensors, which manifest.json lists: the folder is incomplete", tmp_path)
     weights.write_bytes(data)
     config = (copy_of / "config.json").read_bytes()
     (copy_of / "config.json").write_bytes(config[: len(config) // 3])
+    _reseal(copy_of)
     _refused(copy_of, r"config.json is truncated or corrupt: not valid JSON", tmp_path)
     (copy_of / "config.json").unlink()
     _refused(copy_of, "has no config.json: it is not a folder written by sb3_dbc.export_policy", tmp_path)
     _refused(tmp_path / "nowhere", "is not a folder written by sb3_dbc.export_policy", tmp_path)
     (copy_of / "config.json").write_text(json.dumps({"format": "sb3-dbc-exported-policy", "format_version": 99}))
+    _reseal(copy_of)
     _refused(copy_of, "has format_version 99; this sb3-dbc reads version 1", tmp_path)
+
+
+#: The files of an exported folder besides its manifest: each is tested changed since export.
+FOLDER_FILES = ["model.safetensors", "config.json", "README.md"]
+
+
+def _manifest_files(folder):
+    return [entry["file"] for entry in json.loads((folder / "manifest.json").read_text())["files"]]
+
+
+def test_the_manifest_lists_every_file_of_the_folder(exported):
+    _, folder, _ = exported
+    assert sorted(_manifest_files(folder)) == sorted(path.name for path in folder.iterdir() if path.name != "manifest.json")
+    assert _manifest_files(folder) == FOLDER_FILES  # a new file joins the list, and the test below
+    manifest = json.loads((folder / "manifest.json").read_text())
+    for entry in manifest["files"]:
+        content = (folder / entry["file"]).read_bytes()
+        assert entry == {"file": entry["file"], "bytes": len(content), "sha256": hashlib.sha256(content).hexdigest()}
+    assert "- `manifest.json`: the size and sha256 of each file above" in (folder / "README.md").read_text()
+
+
+@pytest.mark.parametrize("name", FOLDER_FILES)
+def test_every_file_changed_since_export_is_refused(exported, name, tmp_path):
+    _, folder, _ = exported
+    assert name in _manifest_files(folder)
+    for same_size in (True, False):
+        changed = shutil.copytree(folder, tmp_path / f"copy_{same_size}")
+        content = bytearray((changed / name).read_bytes())
+        if same_size:
+            content[len(content) // 2] ^= 0x01  # one bit: the size checks cannot see it
+        else:
+            content += b" "
+        (changed / name).write_bytes(bytes(content))
+        expected = "does not match its sha256 in manifest.json" if same_size else "bytes, manifest.json says"
+        _refused(changed, rf"copy_{same_size}/{re.escape(name)} (has \d+ )?{expected}", tmp_path)
+        with pytest.raises(ExportError, match=re.escape(name)):
+            DBCSAC.from_exported(changed, TinyImageEnv(size=24))
+        with pytest.raises(ExportError, match=re.escape(name)):
+            evaluate_exported(changed, TinyImageEnv(size=24), n_episodes=1)
+        with pytest.raises(ExportError, match=re.escape(name)):
+            exported_vec_normalize(changed, DummyVecEnv([TinyImageEnv]))
+
+
+def test_an_edited_hyperparameter_or_return_is_refused(copy_of, tmp_path):
+    # What issue 50 found accepted: from_exported then trained with lr 0.5, and the card's return was anyone's.
+    original = (copy_of / "config.json").read_text()
+    config = json.loads(original)
+    config["algorithm"]["hyperparameters"]["learning_rate"] = 0.5
+    (copy_of / "config.json").write_text(json.dumps(config, indent=1) + "\n")
+    with pytest.raises(ExportError, match="config.json has .* bytes, manifest.json says"):
+        DBCSAC.from_exported(copy_of, TinyImageEnv(size=24))
+    assert '"mean_return": 1.5' in original
+    (copy_of / "config.json").write_text(original.replace('"mean_return": 1.5', '"mean_return": 9.9'))  # same size
+    _refused(copy_of, "config.json does not match its sha256 in manifest.json", tmp_path)
+    (copy_of / "config.json").write_text(original)
+    learning_rate = json.loads(original)["algorithm"]["hyperparameters"]["learning_rate"]
+    assert learning_rate != 0.5 and DBCSAC.from_exported(copy_of, TinyImageEnv(size=24)).learning_rate == learning_rate
+
+
+def test_a_missing_or_damaged_manifest_is_refused(copy_of, tmp_path):
+    manifest = copy_of / "manifest.json"
+    original = json.loads(manifest.read_text())
+
+    def write(edit):
+        content = copy.deepcopy(original)
+        edit(content)
+        manifest.write_text(json.dumps(content))
+
+    write(lambda m: m["files"][0].update(sha256="0" * 64))  # a file's sha256 changed, the manifest's own not
+    _refused(copy_of, r"manifest.json does not match its own sha256 \(of its 'files' list\): it was changed", tmp_path)
+
+    def drop_config(m):
+        m["files"] = [entry for entry in m["files"] if entry["file"] != "config.json"]
+        m["sha256"] = hashlib.sha256(json.dumps(m["files"], sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+    write(drop_config)
+    _refused(copy_of, "manifest.json does not list config.json, which loading reads", tmp_path)
+    write(lambda m: m["files"].append({"file": "../outside.txt", "bytes": 1, "sha256": "0" * 64}))
+    _refused(copy_of, r"manifest.json lists '../outside.txt', which is not a file inside the folder", tmp_path)
+    write(lambda m: m["files"].append(dict(m["files"][0])))
+    _refused(copy_of, "manifest.json lists 'model.safetensors' twice", tmp_path)
+    write(lambda m: m["files"].__setitem__(0, {"file": "model.safetensors"}))
+    _refused(copy_of, r"manifest.json: files\[0\] must be \{'file': name, 'bytes': size, 'sha256': 64 hex digits\}", tmp_path)
+    write(lambda m: m.update(format="other"))
+    _refused(copy_of, "manifest.json is not an sb3-dbc export manifest", tmp_path)
+    manifest.write_text(manifest.read_text()[:40])
+    _refused(copy_of, "manifest.json is truncated or corrupt: not valid JSON", tmp_path)
+    # An export written before manifests (or one whose manifest was removed): refused, saying to re-export.
+    manifest.unlink()
+    _refused(
+        copy_of,
+        r"has no manifest.json: exported by sb3-dbc \S+, before exports listed a sha256 for every file .*refused: "
+        r"re-export it with this sb3-dbc \(sb3-dbc export RUN_OR_ZIP FOLDER\)",
+        tmp_path,
+    )
+    (copy_of / "notes.txt").write_text("not listed, never read")
+    manifest.write_text(json.dumps(original))
+    load_policy(copy_of)
 
 
 def test_loading_unpickles_nothing_and_imports_nothing_new(exported, monkeypatch):
@@ -485,6 +615,20 @@ class _WritesAFile:
         return builtins.exec, (f"open({str(self.path)!r}, 'w').write('pwned')",)
 
 
+def _crafted_zip(model_zip, crafted, marker, protocol=5):
+    """``model_zip`` with its ``lr_schedule`` entry replaced by a pickle that writes ``marker`` when loaded."""
+    payload = base64.b64encode(pickle.dumps(_WritesAFile(marker), protocol=protocol)).decode()
+    with zipfile.ZipFile(model_zip) as source, zipfile.ZipFile(crafted, "w") as target:
+        for member in source.namelist():
+            content = source.read(member)
+            if member == "data":
+                data = json.loads(content)
+                data["lr_schedule"] = {":type:": "<class 'function'>", ":serialized:": payload}
+                content = json.dumps(data).encode()
+            target.writestr(member, content)
+    return crafted
+
+
 @pytest.mark.parametrize("protocol", [2, 5])  # GLOBAL and STACK_GLOBAL opcodes
 def test_inspect_zip_reports_a_crafted_zip_and_runs_nothing(exported, tmp_path, protocol):
     model, _, _ = exported
@@ -496,16 +640,8 @@ def test_inspect_zip_reports_a_crafted_zip_and_runs_nothing(exported, tmp_path, 
     assert "Only the imports SB3 and sb3-dbc zips hold" in str(usual)
 
     marker = tmp_path / "pwned"
+    crafted = _crafted_zip(tmp_path / "model.zip", tmp_path / "crafted.zip", marker, protocol)
     payload = base64.b64encode(pickle.dumps(_WritesAFile(marker), protocol=protocol)).decode()
-    crafted = tmp_path / "crafted.zip"
-    with zipfile.ZipFile(tmp_path / "model.zip") as source, zipfile.ZipFile(crafted, "w") as target:
-        for member in source.namelist():
-            content = source.read(member)
-            if member == "data":
-                data = json.loads(content)
-                data["lr_schedule"] = {":type:": "<class 'function'>", ":serialized:": payload}
-                content = json.dumps(data).encode()
-            target.writestr(member, content)
     report = inspect_zip(crafted)
     assert [item.qualified_name for item in report.unusual] == ["builtins.exec"]
     assert report.unusual[0].entry == "data['lr_schedule']" and report.unusual[0].loader.startswith("cloudpickle")
@@ -559,7 +695,7 @@ def test_export_and_enjoy_commands(run_folder, tmp_path, capsys):
     VecNormalize(DummyVecEnv([TinyImageEnv]), norm_obs=False).save(run_folder / name / "vecnormalize.pkl")
     out = tmp_path / "shared"
     assert main(["export", str(run_folder), str(out)]) == 0
-    assert f"to {out}: model.safetensors, config.json, README.md" in capsys.readouterr().out
+    assert f"to {out}: README.md, config.json, manifest.json, model.safetensors" in capsys.readouterr().out
     config = read_config(out)
     assert not config["normalization"]["norm_obs"] and config["normalization"]["norm_reward"]
     assert config["env"]["id"] == TEST_ENV_ID and config["env"]["kwargs"] == {"size": 24}
@@ -601,6 +737,110 @@ def test_commands_refuse_bad_input_with_one_line(run_folder, tmp_path, capsys, a
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and expected in err and err.startswith(f"sb3-dbc {args[0]}: error: ")
     assert not (tmp_path / "out").exists()
+
+
+def test_export_refuses_a_zip_or_pkl_with_unusual_imports_and_runs_nothing(exported, run_folder, tmp_path, capsys):
+    model, _, _ = exported
+    model.save(tmp_path / "model.zip")
+    marker = tmp_path / "pwned"
+    crafted = _crafted_zip(tmp_path / "model.zip", tmp_path / "crafted.zip", marker)
+    out = tmp_path / "out"
+    assert main(["export", str(crafted), str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("sb3-dbc export: error: ")
+    assert "crafted.zip' (the model zip) was not loaded: its pickles would import builtins.exec (data['lr_schedule'])" in err
+    assert "pass --trust" in err and "trust=True" not in err
+    assert not marker.exists() and not out.exists()
+    with pytest.raises(UnusualImportsError, match=r"would import builtins.exec .*if the file is your own, pass trust=True"):
+        export_run(crafted, out)
+    assert not marker.exists() and not out.exists()
+
+    # A run folder's vecnormalize.pkl is unpickled too: checked before the zip is loaded.
+    name = TEST_ENV_ID.replace("/", "-")
+    (run_folder / name / "vecnormalize.pkl").write_bytes(pickle.dumps(_WritesAFile(marker)))
+    assert main(["export", str(run_folder), str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "vecnormalize.pkl' (the VecNormalize statistics) was not loaded: its pickles would import builtins.exec" in err
+    assert not marker.exists() and not out.exists()
+
+
+def test_export_takes_a_zip_of_sb3_dbc_train_with_an_rl_zoo3_schedule(tmp_path):
+    linear_schedule = pytest.importorskip("rl_zoo3.utils", reason="rl_zoo3 (the zoo extra) is not installed").linear_schedule
+    model = EncoderSAC("MlpPolicy", TinyStateEnv(), **small(learning_rate=linear_schedule(1e-3)))  # `lin_1e-3`
+    model.save(tmp_path / "lin.zip")
+    report = inspect_zip(tmp_path / "lin.zip")
+    assert "rl_zoo3.utils.SimpleLinearSchedule" in {item.qualified_name for item in report.imports} and not report.unusual
+    assert main(["export", str(tmp_path / "lin.zip"), str(tmp_path / "out")]) == 0
+
+
+def test_export_trust_loads_your_own_zip_with_unusual_imports(tmp_path, capsys):
+    model = EncoderSAC("MlpPolicy", TinyStateEnv(), **small(learning_rate=lambda progress: 1e-3 * progress))
+    model.save(tmp_path / "mine.zip")
+    unusual = {item.qualified_name for item in inspect_zip(tmp_path / "mine.zip").unusual}
+    assert any(name.startswith("cloudpickle.") for name in unusual)  # a lambda is rebuilt from its bytecode
+    assert main(["export", str(tmp_path / "mine.zip"), str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "(the model zip) was not loaded: its pickles would import cloudpickle." in err and "pass --trust" in err
+    assert not (tmp_path / "out").exists()
+    assert main(["export", str(tmp_path / "mine.zip"), str(tmp_path / "out"), "--trust"]) == 0
+    assert read_config(tmp_path / "out")["algorithm"]["not_exported"] == ["learning_rate"]
+
+
+def test_make_dmc_env_records_how_to_remake_it():
+    env = make_dmc_env(
+        "cartpole",
+        "balance",
+        image_size=(32, 24),
+        frame_stack=2,
+        distractor="ideal_gas",
+        render_quality="fast",
+        grayscale_background=False,
+    )
+    kwargs = {"image_size": (32, 24), "frame_stack": 2, "distractor": "ideal_gas", "render_quality": "fast"}
+    assert env.spec.id == "sb3_dbc/cartpole-balance-v0"
+    assert env.spec.kwargs == {"domain": "cartpole", "task": "balance", **kwargs, "grayscale_background": False}
+    assert DummyVecEnv([lambda: env]).get_attr("spec")[0].kwargs == env.spec.kwargs  # through SB3's Monitor and VecEnv
+    assert gym.make(env.spec.id, **env.spec.kwargs).observation_space == env.observation_space
+    states = make_dmc_env("cartpole", "balance", from_pixels=False, action_repeat=4)
+    assert states.spec.kwargs == {"domain": "cartpole", "task": "balance", "action_repeat": 4, "from_pixels": False}
+    made = gym.make("sb3_dbc/cartpole-balance-ideal_gas-v0", image_size=32)  # gym.make's own spec, as before
+    assert made.spec.id == "sb3_dbc/cartpole-balance-ideal_gas-v0" and made.spec.kwargs["image_size"] == 32
+
+
+def test_a_make_dmc_env_export_records_its_env_and_the_cards_command_runs(tmp_path, monkeypatch, capsys):
+    kwargs = {"image_size": 32, "render_quality": "fast", "task_kwargs": {"time_limit": 0.1}}  # 5 agent steps
+    model = DBCSAC("CnnPolicy", make_dmc_env("cartpole", "swingup", seed=0, **kwargs), **small()).learn(12)
+    folder = export_policy(model, tmp_path / "cartpole-dbc")
+    env = read_config(folder)["env"]
+    assert env["id"] == "sb3_dbc/cartpole-swingup-v0" and env["kwargs"] == {**kwargs, "seed": 0}  # over domain, task
+    card = (folder / "README.md").read_text()
+    assert "| environment | `sb3_dbc/cartpole-swingup-v0` |" in card
+    (row,) = re.findall(r"^\| env kwargs \| `(.*)` \|$", card, flags=re.MULTILINE)
+    assert json.loads(row) == {**kwargs, "seed": 0}
+    (command,) = re.findall(r"^sb3-dbc enjoy --exported .*$", card, flags=re.MULTILINE)
+    argv = shlex.split(command)  # the card's command, as printed, run where the folder is
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert argv[0] == "sb3-dbc" and main(argv[1:]) == 0, capsys.readouterr().err
+    printed = capsys.readouterr().out
+    assert printed.count("length 5") == 10 and "cartpole-dbc on sb3_dbc/cartpole-swingup-v0: mean return" in printed
+    # Another id (a distractor variant) is made with the folder's kwargs too: the 32 px the policy reads.
+    assert main(["enjoy", "--exported", "cartpole-dbc", "--env", "sb3_dbc/cartpole-swingup-ideal_gas-v0"]) == 0
+    assert "cartpole-dbc on sb3_dbc/cartpole-swingup-ideal_gas-v0: mean return" in capsys.readouterr().out
+
+
+def test_enjoy_asks_for_env_when_the_folder_names_no_id(exported, capsys):
+    _, folder, _ = exported  # a model of an env that no gym.make made: no id recorded
+    assert read_config(folder)["env"]["id"] is None
+    assert "sb3-dbc enjoy --exported dbc --env <the env id> --n-episodes 10" in (folder / "README.md").read_text()
+    assert main(["enjoy", "--exported", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "config.json names no env id (it was exported without one): pass --env ID" in err
+    assert "env=" not in err
+    with pytest.raises(ExportError, match=r"names no env id .*: pass env= \(an env, or the id it was trained on\)"):
+        evaluate_exported(folder)
+    result = evaluate_exported(folder, TEST_ENV_ID, n_episodes=1)  # an id, and the folder's (no) kwargs
+    assert result["lengths"] == [25]
 
 
 def test_every_distractor_argument_of_make_dmc_env_is_on_the_model_card():

@@ -492,8 +492,9 @@ def export_command(argv: Sequence[str]) -> int:
     parser = argparse.ArgumentParser(
         prog=f"{PROG} export",
         description="Export a model you trained as a folder others can load without running code from it: "
-        "model.safetensors, config.json and a README.md model card. Reading the run's zip and vecnormalize.pkl "
-        "unpickles them: export your own runs only.",
+        "model.safetensors, config.json, a README.md model card and manifest.json (each file's sha256). Reading the "
+        "run's zip and vecnormalize.pkl unpickles them: export your own runs only. A zip or .pkl whose pickles name "
+        "imports that SB3 and sb3-dbc zips do not hold is refused (nothing unpickled) unless --trust is given.",
     )
     parser.add_argument("source", metavar="RUN_OR_ZIP", help="an rl_zoo3 run folder (logs/<algo>/<env>_<id>) or a model zip")
     parser.add_argument("folder", metavar="FOLDER", help="the new folder (must not exist, or be empty)")
@@ -508,10 +509,13 @@ def export_command(argv: Sequence[str]) -> int:
     parser.add_argument("--n-eval-episodes", type=int, default=None, help="its number of episodes")
     parser.add_argument("--invariance", type=float, default=None, help="invariance score, for the model card")
     parser.add_argument("--gym-packages", nargs="+", default=[], help="modules to import that register the env id")
+    parser.add_argument(
+        "--trust", action="store_true", help="load the zip / .pkl even if they name unusual imports (your own files only)"
+    )
     args = parser.parse_args(list(argv))
     _import_gym_packages(args.gym_packages)
     _register_env_ids_quietly()  # the distractor settings of an sb3_dbc id come from its registration
-    from sb3_dbc.sharing import export_run
+    from sb3_dbc.sharing import UnusualImportsError, export_run
 
     try:
         folder = export_run(
@@ -527,10 +531,13 @@ def export_command(argv: Sequence[str]) -> int:
             std_return=args.std_return,
             n_eval_episodes=args.n_eval_episodes,
             invariance=args.invariance,
+            trust=args.trust,
         )
+    except UnusualImportsError as error:
+        raise CLIError(error.message("--trust")) from error
     except (ValueError, FileNotFoundError) as error:
         raise CLIError(str(error)) from error
-    print(f"Exported {args.source} to {folder}: model.safetensors, config.json, README.md")
+    print(f"Exported {args.source} to {folder}: {', '.join(sorted(path.name for path in folder.iterdir()))}")
     return 0
 
 
@@ -542,7 +549,7 @@ def enjoy_exported(argv: Sequence[str]) -> int:
         description="Evaluate a folder written by `sb3-dbc export` / sb3_dbc.export_policy (no rendering).",
     )
     parser.add_argument("--exported", required=True, metavar="FOLDER", help="the exported folder")
-    parser.add_argument("--env", default=None, help="env id (default: the folder's)")
+    parser.add_argument("--env", default=None, help="env id (default: the folder's), made with the folder's env kwargs")
     parser.add_argument("--env-kwargs", nargs="+", default=None, help="name:value env kwargs over the folder's")
     parser.add_argument("--n-episodes", type=int, default=5, help="episodes to run (default 5)")
     parser.add_argument("--seed", type=int, default=0, help="env seed (default 0)")
@@ -556,17 +563,17 @@ def enjoy_exported(argv: Sequence[str]) -> int:
 
     env_kwargs = _literal_kwargs("--env-kwargs", args.env_kwargs)
     try:
-        env = None
-        if args.env is not None:
-            check_env_id(args.env)
-            import gymnasium as gym
-
-            env = gym.make(args.env, **(env_kwargs or {}))
-            env_kwargs = None
-        result = evaluate_exported(
-            args.exported, env, args.n_episodes, not args.stochastic, args.seed, env_kwargs, args.device
-        )
         env_id = args.env or read_config(args.exported)["env"]["id"]
+        if env_id is None:
+            raise CLIError(
+                f"{os.path.join(args.exported, 'config.json')} names no env id (it was exported without one): pass "
+                "--env ID, the id it was trained on"
+            )
+        check_env_id(env_id)
+        # An id: made with the folder's env kwargs (image size, frame stack...), --env-kwargs over them.
+        result = evaluate_exported(
+            args.exported, env_id, args.n_episodes, not args.stochastic, args.seed, env_kwargs, args.device
+        )
     except (ValueError, FileNotFoundError) as error:
         raise CLIError(str(error)) from error
     for i, (episode_return, length) in enumerate(zip(result["returns"], result["lengths"], strict=True)):

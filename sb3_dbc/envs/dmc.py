@@ -32,12 +32,14 @@ MuJoCo model and camera (never to pixels), seeded, redrawn every episode, report
 
 from __future__ import annotations
 
+import inspect
 import logging
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import gymnasium as gym
 from dm_control import suite
+from gymnasium.envs.registration import EnvSpec
 from shimmy.dm_control_compatibility import DmControlCompatibilityV0
 
 from sb3_dbc.common.checks import check_bool, check_choice, check_int, check_number
@@ -52,6 +54,7 @@ from sb3_dbc.envs.arguments import (
 )
 from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, DISTRACTORS, distractor_spec
 from sb3_dbc.envs.distractors import StaticBackground
+from sb3_dbc.envs.registration import ENTRY_POINT, env_id
 from sb3_dbc.envs.rendering import BACKGROUND_REGIONS, RENDER_QUALITIES, DmcCamera, check_camera_id
 from sb3_dbc.envs.scene_axes import SceneAxesSpec, SceneDistraction, dcs_floor_alpha, resolve_difficulty
 from sb3_dbc.envs.wrappers import (
@@ -101,6 +104,39 @@ def _resolve_floor_alpha(domain: str, background: str, given: float | str | None
             "it: give one of them (background='sky_floor' is floor_alpha=0)"
         )
     return floor_alpha
+
+
+def _is_default(value: Any, default: Any) -> bool:
+    return value is default or (type(value) is type(default) and value == default)
+
+
+def _remake_kwargs(arguments: Mapping[str, Any]) -> dict[str, Any]:
+    """The keyword arguments of ``gym.make(env_id(domain, task), **kwargs)`` that remake the env: ``domain`` and
+    ``task`` (as the id's registration holds them) and every other argument given a value other than its default,
+    ``**distractor_options`` included."""
+    kwargs: dict[str, Any] = {}
+    for name, value in arguments.items():
+        parameter = _PARAMETERS[name]
+        if parameter.kind is inspect.Parameter.VAR_KEYWORD:
+            kwargs.update(value)
+        elif parameter.default is inspect.Parameter.empty or not _is_default(value, parameter.default):
+            kwargs[name] = dict(value) if isinstance(value, Mapping) else value  # a copy: the caller may reuse it
+    return kwargs
+
+
+def _with_spec(env: gym.Env, domain: str, task: str, kwargs: dict[str, Any]) -> gym.Env:
+    """``env`` with the spec ``gym.make`` gives the env it makes (which replaces it with its own, the same id and
+    kwargs): ``env.spec`` through every wrapper and ``venv.get_attr("spec")`` through SB3's VecEnvs then say how to
+    remake it, for :func:`sb3_dbc.export_policy` and anything else that reads Gymnasium's spec."""
+    env.unwrapped.spec = EnvSpec(
+        id=env_id(domain, task),
+        entry_point=ENTRY_POINT,
+        max_episode_steps=None,
+        order_enforce=False,
+        disable_env_checker=True,
+        kwargs=kwargs,
+    )
+    return env
 
 
 def make_dmc_env(
@@ -195,9 +231,13 @@ def make_dmc_env(
         ``difficulty`` presets set 4 for "easy", 8 for "medium").
     :return: the wrapped environment. With colour or camera on, ``info["distraction"]`` holds the current
         values of each axis after every reset and step: ``"color"`` (``material_offsets``, ``geom_offsets``, ...)
-        and ``"camera"`` (``vertical``, ``horizontal``, ``roll``, ``zoom``).
+        and ``"camera"`` (``vertical``, ``horizontal``, ``roll``, ``zoom``). ``env.spec`` is what ``gym.make``
+        records: the id ``"sb3_dbc/{domain}-{task}-v0"`` and, as ``kwargs``, ``domain``, ``task`` and the
+        arguments given other than their defaults, so ``gym.make(env.spec.id, **env.spec.kwargs)`` makes the same env
+        (what :func:`sb3_dbc.export_policy` records).
     :raises ValueError: for an unknown name or an out-of-range value (the message lists what is accepted).
     """
+    remake_kwargs = _remake_kwargs(locals())  # first: the arguments as given, before they are resolved below
     check_task(domain, task)
     check_choice("background", background, BACKGROUND_REGIONS)
     chosen = resolve_difficulty(
@@ -278,7 +318,8 @@ def make_dmc_env(
     try:
         check_camera_id(env.unwrapped.physics, camera_id)
         if not from_pixels:
-            return CameraRender(env, height=height, width=width, camera_id=camera_id, render_quality=render_quality)
+            env = CameraRender(env, height=height, width=width, camera_id=camera_id, render_quality=render_quality)
+            return _with_spec(env, domain, task, remake_kwargs)
         camera = DmcCamera(
             env.unwrapped.physics,
             height,
@@ -299,4 +340,8 @@ def make_dmc_env(
     env = ChannelFrameStack(env, frame_stack)
     if proprio:
         env = PixelsAndState(env, state_space)  # type: ignore[arg-type]
-    return env
+    return _with_spec(env, domain, task, remake_kwargs)
+
+
+#: make_dmc_env's parameters and defaults (read once: the name may be patched later, by tests for one).
+_PARAMETERS = inspect.signature(make_dmc_env).parameters

@@ -3,22 +3,24 @@
 A model zip (``model.save()``) and a ``.pkl`` file (a replay buffer, ``VecNormalize`` statistics) are pickles:
 loading one runs whatever code its author put in it. An exported folder is weights and plain JSON:
 
-- :func:`export_policy` (a model) and :func:`export_run` (a run folder or zip, ``sb3-dbc export``) write
-  ``model.safetensors``, ``config.json`` and a ``README.md`` model card;
+- :func:`export_policy` (a model) and :func:`export_run` (a run folder or zip, ``sb3-dbc export``; a zip or ``.pkl``
+  naming unusual imports is refused unless trusted) write ``model.safetensors``, ``config.json``, a ``README.md``
+  model card and ``manifest.json`` (every file's size and sha256);
 - :func:`load_policy` rebuilds the policy (no pickle, no import of a module the folder names: its classes come from
-  an allow-list), ``<Method>.from_exported(folder, env)`` continues training, :func:`evaluate_exported` runs it
-  (``sb3-dbc enjoy --exported``);
+  an allow-list; a file changed since export is refused), ``<Method>.from_exported(folder, env)`` continues
+  training, :func:`evaluate_exported` runs it (``sb3-dbc enjoy --exported``);
 - :func:`inspect_zip` lists what a zip or ``.pkl`` would import, without unpickling it.
 """
 
 from sb3_dbc.sharing.config import ExportError, allowed_classes, read_config
 from sb3_dbc.sharing.export import export_policy, export_run, model_card
-from sb3_dbc.sharing.inspection import PickleImport, ZipInspection, inspect_zip
+from sb3_dbc.sharing.inspection import PickleImport, UnusualImportsError, ZipInspection, inspect_zip
 from sb3_dbc.sharing.loading import evaluate_exported, exported_vec_normalize, load_policy, model_from_exported
 
 __all__ = [
     "ExportError",
     "PickleImport",
+    "UnusualImportsError",
     "ZipInspection",
     "allowed_classes",
     "evaluate_exported",

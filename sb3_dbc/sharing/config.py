@@ -10,11 +10,12 @@ JSON has no number for are ``{"__float__": "inf"}``, and a Box's bounds are one 
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,11 @@ FORMAT_VERSION = 1
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
 CARD_FILE = "README.md"
+#: The list of every other file of the folder with its size and sha256 (see :func:`check_manifest`).
+MANIFEST_FILE = "manifest.json"
+MANIFEST_FORMAT = "sb3-dbc-exported-manifest"
+#: The files a loader reads: a manifest must list them.
+READ_FILES = (CONFIG_FILE, WEIGHTS_FILE)
 #: Activations and optimizers a policy's kwargs may name (SB3's defaults and the common alternatives).
 ALLOWED_TORCH_CLASSES: tuple[type, ...] = (
     nn.ReLU,
@@ -256,15 +262,128 @@ def space_from_json(value: Any, where: str) -> spaces.Space:
 
 
 # ----------------------------------------------------------------------------------------------------------------
+# The manifest: every file's size and sha256
+# ----------------------------------------------------------------------------------------------------------------
+
+
+def _entries_digest(entries: Sequence[Mapping[str, Any]]) -> str:
+    return hashlib.sha256(json.dumps(list(entries), sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as file:
+        for block in iter(lambda: file.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def manifest_bytes(files: Mapping[str, bytes]) -> bytes:
+    """``manifest.json`` for a folder of ``files``: ``{"format", "files": [{"file", "bytes", "sha256"}, ...],
+    "sha256"}``, one entry per file in the order given, and the sha256 of that list (its entries as compact JSON with
+    sorted keys), which :func:`check_manifest` checks too. A file added to the folder is one more entry.
+
+    :param files: the folder's other files, by name (a path relative to the folder, with ``/``), with their bytes
+    """
+    entries = [{"file": name, "bytes": len(data), "sha256": hashlib.sha256(data).hexdigest()} for name, data in files.items()]
+    manifest = {"format": MANIFEST_FORMAT, "files": entries, "sha256": _entries_digest(entries)}
+    return (json.dumps(manifest, indent=1) + "\n").encode()
+
+
+def _old_export_version(folder: Path) -> str:
+    try:  # only for the message: the file is not trusted
+        return str(json.loads((folder / CONFIG_FILE).read_text(encoding="utf-8"))["versions"]["sb3_dbc"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return "?"
+
+
+def _manifest_entries(folder: Path) -> list[dict[str, Any]]:
+    """The entries of ``folder``'s manifest, after checking its form and its own sha256."""
+    file = folder / MANIFEST_FILE
+    if not file.is_file():
+        raise ExportError(
+            f"{os.fspath(folder)!r} has no {MANIFEST_FILE}: exported by sb3-dbc {_old_export_version(folder)}, before "
+            "exports listed a sha256 for every file (or the manifest was removed), its config.json cannot be checked; "
+            "refused: re-export it with this sb3-dbc (sb3-dbc export RUN_OR_ZIP FOLDER)"
+        )
+    try:
+        manifest = json.loads(file.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ExportError(f"{file} is truncated or corrupt: not valid JSON ({error})") from error
+    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
+        raise ExportError(f"{file} is not an sb3-dbc export manifest (its 'format' is not {MANIFEST_FORMAT!r})")
+    entries = manifest.get("files")
+    if not isinstance(entries, list):
+        raise ExportError(f"{file}: 'files' must be a list of {{'file', 'bytes', 'sha256'}} entries, got {entries!r}")
+    names: list[str] = []
+    for i, entry in enumerate(entries):
+        name = entry.get("file") if isinstance(entry, dict) else None
+        size = entry.get("bytes") if isinstance(entry, dict) else None
+        sha256 = entry.get("sha256") if isinstance(entry, dict) else None
+        if (
+            not isinstance(name, str)
+            or not isinstance(size, int)
+            or isinstance(size, bool)
+            or not isinstance(sha256, str)
+            or len(sha256) != 64
+        ):
+            raise ExportError(
+                f"{file}: files[{i}] must be {{'file': name, 'bytes': size, 'sha256': 64 hex digits}}, got {str(entry)[:120]}"
+            )
+        parts = PurePosixPath(name).parts
+        if not parts or name.startswith("/") or "\\" in name or any(part in ("", ".", "..") for part in parts):
+            raise ExportError(f"{file} lists {name!r}, which is not a file inside the folder (a relative path, no '..')")
+        if name in names or name == MANIFEST_FILE:
+            raise ExportError(f"{file} lists {name!r} twice (or itself): the manifest is damaged")
+        names.append(name)
+    if manifest.get("sha256") != _entries_digest(entries):
+        raise ExportError(f"{file} does not match its own sha256 (of its 'files' list): it was changed or damaged")
+    missing = [name for name in READ_FILES if name not in names]
+    if missing:
+        raise ExportError(f"{file} does not list {', '.join(missing)}, which loading reads: the manifest is damaged")
+    return entries
+
+
+def check_manifest(folder: str | os.PathLike) -> None:
+    """Check every file ``manifest.json`` lists (``config.json``, ``model.safetensors``, the ``README.md`` card...)
+    against its size and sha256 there, and the manifest against its own sha256: :func:`read_config` runs this first,
+    so nothing of a folder changed since export is read. Files the manifest does not list are never read.
+
+    :param folder: an exported folder
+    :raises ExportError: one line naming the file: no manifest (an export older than manifests: re-export it), a
+        damaged manifest, or a listed file missing, of another size or another sha256
+    """
+    path = Path(folder)
+    for entry in _manifest_entries(path):
+        file = path / entry["file"]
+        if not file.is_file():
+            raise ExportError(
+                f"{os.fspath(folder)!r} has no {entry['file']}, which {MANIFEST_FILE} lists: the folder is incomplete"
+            )
+        size = file.stat().st_size
+        if size != entry["bytes"]:
+            raise ExportError(
+                f"{file} has {size} bytes, {MANIFEST_FILE} says {entry['bytes']}: the file is truncated or was changed "
+                "since export"
+            )
+        if _file_sha256(file) != entry["sha256"]:
+            raise ExportError(
+                f"{file} does not match its sha256 in {MANIFEST_FILE}: the file was changed since export or damaged"
+            )
+
+
+# ----------------------------------------------------------------------------------------------------------------
 # Reading a folder's config
 # ----------------------------------------------------------------------------------------------------------------
 
 
 def read_config(folder: str | os.PathLike) -> dict[str, Any]:
-    """``config.json`` of an exported folder, after checking its format and the entries every reader needs.
+    """``config.json`` of an exported folder, after checking every file against the manifest
+    (:func:`check_manifest`), then its format and the entries every reader needs.
 
     :param folder: the folder :func:`~sb3_dbc.sharing.export_policy` wrote
-    :raises ExportError: no such folder or file, not JSON, another format or version, or an entry missing
+    :raises ExportError: no such folder or file, a file changed since export, not JSON, another format or version, or
+        an entry missing
     """
     path = Path(folder)
     if not path.is_dir():
@@ -272,6 +391,7 @@ def read_config(folder: str | os.PathLike) -> dict[str, Any]:
     file = path / CONFIG_FILE
     if not file.is_file():
         raise ExportError(f"{os.fspath(folder)!r} has no {CONFIG_FILE}: it is not a folder written by sb3_dbc.export_policy")
+    check_manifest(path)
     try:
         config = json.loads(file.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as error:

@@ -3,7 +3,8 @@ folder or a model zip, what ``sb3-dbc export`` calls).
 
 The folder holds ``model.safetensors`` (the policy's tensors: encoder, actor, critics and target critics, and the
 objective's networks unless left out), ``config.json`` (everything needed to rebuild them, as plain JSON: see
-:mod:`sb3_dbc.sharing.config`) and ``README.md`` (a model card). Nothing in it is a pickle.
+:mod:`sb3_dbc.sharing.config`), ``README.md`` (a model card) and ``manifest.json`` (the size and sha256 of each of
+the others). Nothing in it is a pickle.
 """
 
 from __future__ import annotations
@@ -40,13 +41,16 @@ from sb3_dbc.sharing.config import (
     CONFIG_FILE,
     FORMAT,
     FORMAT_VERSION,
+    MANIFEST_FILE,
     WEIGHTS_FILE,
     ExportError,
     allowed_classes,
+    manifest_bytes,
     space_to_json,
     unique_state,
     value_to_json,
 )
+from sb3_dbc.sharing.inspection import UnusualImportsError, inspect_zip
 from sb3_dbc.version import __version__
 
 #: ``make_dmc_env``'s own arguments for the background; the other distractor settings are the fields of the specs
@@ -166,16 +170,31 @@ def _normalization(vec_normalize: VecNormalize | None, observation_space: gym.Sp
     }
 
 
+def _same(a: Any, b: Any) -> bool:
+    try:
+        return a is b or (type(a) is type(b) and bool(a == b))
+    except (TypeError, ValueError):  # an array, a value that cannot say
+        return False
+
+
+def _kwargs_over_registered(spec: gym.envs.registration.EnvSpec) -> dict[str, Any]:
+    """The kwargs an env spec records that its id's registration does not already give (what ``gym.make(id,
+    **kwargs)`` was called with, as rl_zoo3's ``env_kwargs`` are): all of them for an id not registered here."""
+    registered = gym.registry.get(spec.id)
+    defaults = registered.kwargs if registered is not None and registered.entry_point == spec.entry_point else {}
+    return {key: value for key, value in spec.kwargs.items() if not (key in defaults and _same(value, defaults[key]))}
+
+
 def _env_section(model: ObjectiveSAC, env_id: str | None, env_kwargs: Mapping[str, Any] | None) -> dict[str, Any]:
-    """The env id and keyword arguments (given, else read from the model's env when it was made by ``gym.make``),
-    the distractor settings they imply (the id's registered defaults, overridden by the keyword arguments) and the
-    action repeat."""
+    """The env id and keyword arguments (given, else read from the spec of the model's env: ``gym.make`` and
+    :func:`~sb3_dbc.make_dmc_env` record one), the distractor settings they imply (the id's registered defaults,
+    overridden by the keyword arguments) and the action repeat."""
     if env_id is None and model.env is not None:
         spec = model.env.get_attr("spec")[0]
         if spec is not None:
             env_id = spec.id
             if env_kwargs is None:
-                env_kwargs = dict(spec.kwargs)
+                env_kwargs = _kwargs_over_registered(spec)
     if env_id is not None and not isinstance(env_id, str):
         raise ArgumentTypeError(f"env_id must be a Gymnasium id (a str) or None, got {env_id!r}")
     if env_kwargs is not None and not isinstance(env_kwargs, Mapping):
@@ -345,6 +364,7 @@ def model_card(config: Mapping[str, Any], name: str) -> str:
         f"- `{CONFIG_FILE}`: the classes (by name, from an allow-list), spaces, policy and env kwargs, hyperparameters, "
         "normalisation, evaluation and library versions",
         f"- `{CARD_FILE}`: this card",
+        f"- `{MANIFEST_FILE}`: the size and sha256 of each file above; loading refuses a folder whose files differ",
         "",
         "## How to load",
         "",
@@ -393,8 +413,9 @@ def _check_target(folder: str | os.PathLike) -> Path:
 
 
 def _write_folder(target: Path, files: Mapping[str, bytes]) -> None:
-    """Write ``files`` into a hidden sibling folder, then rename it to ``target``: a failed or killed export leaves
-    no half-written folder under that name."""
+    """Write ``files`` and their ``manifest.json`` into a hidden sibling folder, then rename it to ``target``: a
+    failed or killed export leaves no half-written folder under that name."""
+    files = {**files, MANIFEST_FILE: manifest_bytes(files)}
     target.parent.mkdir(parents=True, exist_ok=True)
     temporary = target.parent / f".{target.name}.tmp-{os.getpid()}"
     shutil.rmtree(temporary, ignore_errors=True)
@@ -423,7 +444,8 @@ def export_policy(
     extra_classes: Sequence[type] = (),
 ) -> Path:
     """Write ``model``'s policy as a folder anyone can load without running code from it (see
-    :func:`~sb3_dbc.sharing.load_policy`): ``model.safetensors``, ``config.json`` and a ``README.md`` model card.
+    :func:`~sb3_dbc.sharing.load_policy`): ``model.safetensors``, ``config.json``, a ``README.md`` model card and
+    ``manifest.json`` (each file's size and sha256: loading refuses a folder changed since export).
 
     Everything is checked before anything is written; the folder appears whole or not at all.
 
@@ -432,9 +454,11 @@ def export_policy(
     :param include_objective: also store the objective's networks (DBC's dynamics model and reward decoder, a
         decoder...): needed to continue training them; ``False`` leaves them out (``from_exported`` then trains them
         from scratch, and says so)
-    :param env_id: the Gymnasium id it was trained on (``None``: the id of the model's env when ``gym.make`` made it)
-    :param env_kwargs: the keyword arguments of that env (``None``: those of the model's env, when its id is read
-        from it); the distractor settings on the card are the id's registered ones overridden by these
+    :param env_id: the Gymnasium id it was trained on (``None``: the id of the model's env when ``gym.make`` or
+        :func:`~sb3_dbc.make_dmc_env` made it, from ``env.spec``)
+    :param env_kwargs: the keyword arguments of that env over the id's registered ones, as ``gym.make(env_id,
+        **env_kwargs)`` takes them (``None``: those of the model's env, when its id is read from it); the distractor
+        settings on the card are the id's registered ones overridden by these
     :param vec_normalize: the observation / reward normalisation it was trained with (``None``: the model's own
         ``VecNormalize`` wrapper, if any); its statistics go into ``config.json``
     :param mean_return: its mean evaluation return, for the card (``None``: not given)
@@ -561,10 +585,13 @@ def export_run(
     env_id: str | None = None,
     env_kwargs: Mapping[str, Any] | None = None,
     vec_normalize_path: str | os.PathLike | None = None,
+    trust: bool = False,
     **export_kwargs: Any,
 ) -> Path:
     """Export a model you trained: an rl_zoo3 run folder (``sb3-dbc train``'s ``logs/<algo>/<env>_<id>``) or a model
-    zip. Loading the zip (and the run's ``vecnormalize.pkl``) unpickles them: use it on your own files only.
+    zip. Loading the zip (and the run's ``vecnormalize.pkl``) unpickles them: use it on your own files only. Each is
+    first read with :func:`~sb3_dbc.sharing.inspect_zip` (nothing unpickled) and refused, before anything is loaded,
+    if its pickles name an import that zips of SB3 and sb3-dbc do not hold (or cannot be read), unless ``trust``.
 
     From a run folder: the final model (``<env name>.zip``; ``load_best``: ``best_model.zip``), the env id and
     env kwargs of its ``args.yml`` / ``config.yml``, its ``vecnormalize.pkl`` if any, and the last evaluation of
@@ -577,10 +604,14 @@ def export_run(
     :param env_id: the env id (overrides the run's)
     :param env_kwargs: the env kwargs (override the run's)
     :param vec_normalize_path: a ``vecnormalize.pkl`` to read the normalisation from (overrides the run's)
+    :param trust: load the zip and ``.pkl`` even if their pickles name unusual imports (a lambda schedule of your
+        own, for one): only for your own files
     :param export_kwargs: more :func:`export_policy` arguments (``include_objective``, ``mean_return``, ``invariance``...)
     :return: the folder
+    :raises UnusualImportsError: (an ExportError) the zip or ``.pkl`` names unusual imports, and ``trust`` is False
     :raises ExportError: not a run folder or model zip, no model in it, or what :func:`export_policy` refuses
     """
+    trust = check_bool("trust", trust)
     source_path = Path(source)
     _check_target(folder)  # before the (slow) load
     run_env_id, run_env_kwargs, vec_path = None, None, None
@@ -599,13 +630,20 @@ def export_run(
         zip_path = source_path
     else:
         raise ExportError(f"{os.fspath(source)!r} is neither an rl_zoo3 run folder nor a model zip (no such file or folder)")
-    data, _ = read_saved_data(zip_path)
+    data, _ = read_saved_data(zip_path)  # the JSON only
     cls = _algorithm_of(zip_path, data, algo)
+    path = vec_normalize_path if vec_normalize_path is not None else vec_path
+    if path is not None and not Path(path).is_file():
+        raise ExportError(f"cannot read the VecNormalize statistics {os.fspath(path)!r} (no such file)")
+    if not trust:  # before anything is unpickled: SB3's load runs whatever the zip's pickles name
+        for file, what in ((zip_path, "the model zip"), (path, "the VecNormalize statistics")):
+            inspection = inspect_zip(file) if file is not None else None
+            if inspection is not None and (inspection.unusual or inspection.errors):
+                raise UnusualImportsError(inspection, what)
     # buffer_size=1: no full replay buffer just to read the weights; the saved value goes into the config.
     model = cls.load(zip_path, device="cpu", buffer_size=1)
     model.buffer_size = data.get("buffer_size", model.buffer_size)
     vec_normalize = None
-    path = vec_normalize_path if vec_normalize_path is not None else vec_path
     if path is not None:
         try:
             with open(path, "rb") as file:

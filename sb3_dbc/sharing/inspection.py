@@ -37,10 +37,12 @@ USUAL_MODULES = (
     "torch.nn.modules",
     "torch.optim",
 )
-#: Attributes of ``torch`` and ``builtins`` such a zip names (storages, dtypes, plain containers).
+#: Attributes of ``torch`` and ``builtins`` such a zip names (storages, dtypes, plain containers), and rl_zoo3's
+#: schedule class (``sb3-dbc train`` with a ``lin_<value>`` learning rate: a plain object, rebuilt from its fields).
 USUAL_NAMES = {
     "torch": {"Size", "device", "dtype", "float32", "float64", "bfloat16", "float16", "int64", "int32", "uint8", "bool"},
     "builtins": {"set", "frozenset", "slice", "complex", "bytearray", "range", "object"},
+    "rl_zoo3.utils": {"SimpleLinearSchedule"},
 }
 _STRING_OPS = {"STRING", "BINSTRING", "SHORT_BINSTRING", "UNICODE", "BINUNICODE", "SHORT_BINUNICODE", "BINUNICODE8"}
 _GET_OPS = {"GET", "BINGET", "LONG_BINGET"}
@@ -113,6 +115,34 @@ class ZipInspection:
         else:
             lines.append("Only the imports SB3 and sb3-dbc zips hold; loading a pickle still trusts its author.")
         return "\n".join(lines)
+
+
+class UnusualImportsError(ExportError):
+    """A file about to be unpickled (:func:`~sb3_dbc.sharing.export_run`'s model zip or ``vecnormalize.pkl``) names
+    imports that zips of SB3 and sb3-dbc do not hold, or has entries that cannot be read: refused unless trusted.
+
+    :param inspection: what :func:`inspect_zip` found
+    :param what: what the file is, for the message (``"the model zip"``)
+    """
+
+    def __init__(self, inspection: ZipInspection, what: str) -> None:
+        self.inspection, self.what = inspection, what
+        super().__init__(self.message("trust=True"))
+
+    def message(self, trust: str) -> str:
+        """The one-line refusal, ``trust`` naming how to load the file anyway (``"--trust"`` on the command line)."""
+        found: dict[str, list[str]] = {}
+        for item in self.inspection.unusual:
+            found.setdefault(item.qualified_name, []).append(item.entry)
+        imports = ", ".join(f"{name} ({', '.join(dict.fromkeys(entries))})" for name, entries in found.items())
+        parts = [f"would import {imports}"] if found else []
+        if self.inspection.errors:
+            parts.append(f"has {len(self.inspection.errors)} unreadable entries ({'; '.join(self.inspection.errors)})")
+        return (
+            f"{self.inspection.path!r} ({self.what}) was not loaded: its pickles {' and '.join(parts)}, which zips of "
+            "SB3 and sb3-dbc do not hold, so loading it may run code (nothing was unpickled). Ask its author for an "
+            f"exported folder; if the file is your own, pass {trust} (sb3_dbc.inspect_zip(path) lists every import)"
+        )
 
 
 def pickle_imports(data: bytes, entry: str, loader: str) -> list[PickleImport]:

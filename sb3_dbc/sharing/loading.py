@@ -308,21 +308,27 @@ def exported_vec_normalize(
     return wrapper
 
 
-def _make_env(config: Mapping[str, Any], env_kwargs: Mapping[str, Any] | None) -> gym.Env:
-    env_id = config.get("env", {}).get("id")
+def _make_env(config: Mapping[str, Any], env_id: str | None, env_kwargs: Mapping[str, Any] | None) -> gym.Env:
     if env_id is None:
-        raise ExportError(f"{CONFIG_FILE} names no env id (export_policy(env_id=...) was not given one): pass env=")
+        env_id = config.get("env", {}).get("id")
+        if env_id is None:
+            raise ExportError(
+                f"{CONFIG_FILE} names no env id (it was exported without one): pass env= (an env, or the id it was trained on)"
+            )
     if env_id not in gym.registry:
         raise ExportError(
-            f"{CONFIG_FILE} names the env id {env_id!r}, which is not registered here: import the package that "
-            "registers it, or pass env="
+            f"the env id {env_id!r} is not registered here: import the package that registers it, or pass env= (an "
+            "env made as it was trained)"
         )
-    return gym.make(env_id, **{**config["env"].get("kwargs", {}), **(env_kwargs or {})})
+    recorded = value_from_json(config.get("env", {}).get("kwargs") or {}, "env['kwargs']", {})
+    if not isinstance(recorded, dict):
+        raise ExportError(f"{CONFIG_FILE}: env['kwargs'] must be a dict of keyword arguments, got {recorded!r}")
+    return gym.make(env_id, **{**recorded, **(env_kwargs or {})})
 
 
 def evaluate_exported(
     folder: str | os.PathLike,
-    env: GymEnv | None = None,
+    env: GymEnv | str | None = None,
     n_episodes: int = 5,
     deterministic: bool = True,
     seed: int | None = 0,
@@ -333,23 +339,25 @@ def evaluate_exported(
     """Returns of an exported policy on its env (or ``env``), with its normalisation if it recorded one.
 
     :param folder: an exported folder
-    :param env: the env (``None``: ``gym.make`` of the folder's env id and env kwargs)
+    :param env: the env; ``None``: ``gym.make`` of the folder's env id with its env kwargs; an id (a str): that id
+        with the folder's env kwargs (e.g. a distractor variant of the id it was trained on, at the same image size)
     :param n_episodes: episodes to run (>= 1)
     :param deterministic: the mean action (default) or samples
     :param seed: seeds the env (``None``: unseeded)
-    :param env_kwargs: keyword arguments that override the folder's (without ``env``)
+    :param env_kwargs: keyword arguments that override the folder's (with ``env`` ``None`` or an id)
     :param device: where the policy runs
     :param extra_classes: classes of your own the folder names
     :return: ``{"mean_return", "std_return", "returns", "lengths"}``
     :raises ExportError: what :func:`load_policy` refuses, no env to make, or an env of other spaces
     """
     n_episodes = check_int("n_episodes", n_episodes, 1)
-    if env is not None and env_kwargs is not None:
-        raise ValueError("env_kwargs configure the env the folder names: give env or env_kwargs, not both")
+    made = env is None or isinstance(env, str)
+    if not made and env_kwargs is not None:
+        raise ValueError("env_kwargs configure the env made from an id: give an env or env_kwargs, not both")
     policy = load_policy(folder, device, extra_classes)
     config = read_config(folder)
-    made = env is None
-    venv = BaseAlgorithm._wrap_env(_make_env(config, env_kwargs) if made else env, verbose=0)  # type: ignore[arg-type]
+    made_env = _make_env(config, env, env_kwargs) if made else env  # type: ignore[arg-type]
+    venv = BaseAlgorithm._wrap_env(made_env, verbose=0)  # type: ignore[arg-type]
     try:
         if config.get("normalization") is not None and not _has_vec_normalize(venv):
             venv = exported_vec_normalize(config, venv)
