@@ -754,6 +754,14 @@ def test_export_refuses_a_zip_or_pkl_with_unusual_imports_and_runs_nothing(expor
     with pytest.raises(UnusualImportsError, match=r"would import builtins.exec .*if the file is your own, pass trust=True"):
         export_run(crafted, out)
     assert not marker.exists() and not out.exists()
+    with zipfile.ZipFile(tmp_path / "model.zip") as source, zipfile.ZipFile(tmp_path / "cut.zip", "w") as target:
+        for member in source.namelist():  # a pickle cut short: what it would do cannot be read
+            data = json.loads(source.read(member)) if member == "data" else None
+            if data is not None:
+                data["lr_schedule"] = {":serialized:": base64.b64encode(b"\x80\x05K").decode()}
+            target.writestr(member, json.dumps(data).encode() if data is not None else source.read(member))
+    with pytest.raises(UnusualImportsError, match=r"its pickles include 1 unreadable entries \(data\['lr_schedule'\]"):
+        export_run(tmp_path / "cut.zip", out)
 
     # A run folder's vecnormalize.pkl is unpickled too: checked before the zip is loaded.
     name = TEST_ENV_ID.replace("/", "-")

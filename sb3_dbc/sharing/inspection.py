@@ -137,7 +137,7 @@ class UnusualImportsError(ExportError):
         imports = ", ".join(f"{name} ({', '.join(dict.fromkeys(entries))})" for name, entries in found.items())
         parts = [f"would import {imports}"] if found else []
         if self.inspection.errors:
-            parts.append(f"has {len(self.inspection.errors)} unreadable entries ({'; '.join(self.inspection.errors)})")
+            parts.append(f"include {len(self.inspection.errors)} unreadable entries ({'; '.join(self.inspection.errors)})")
         return (
             f"{self.inspection.path!r} ({self.what}) was not loaded: its pickles {' and '.join(parts)}, which zips of "
             "SB3 and sb3-dbc do not hold, so loading it may run code (nothing was unpickled). Ask its author for an "
