@@ -1,9 +1,10 @@
 """Reading an exported folder: :func:`load_policy` (predict), :func:`model_from_exported` (behind every method's
 ``from_exported``: continue training), :func:`exported_vec_normalize` and :func:`evaluate_exported`.
 
-Every check runs before anything is built: the config's format and classes (looked up in an allow-list, never
-imported), the weight file's size and sha256 against ``config.json``, its tensors' names, shapes and types against
-the config and against the policy the config describes. Reading writes nothing, and nothing is unpickled.
+Every check runs before anything is built: every file's size and sha256 against ``manifest.json`` (first), the
+config's format and classes (looked up in an allow-list, never imported), the weight file's size and sha256 against
+``config.json``, its tensors' names, shapes and types against the config and against the policy the config
+describes. Reading writes nothing, and nothing is unpickled.
 """
 
 from __future__ import annotations
