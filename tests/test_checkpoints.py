@@ -511,6 +511,43 @@ def test_a_final_checkpoint_that_cannot_be_written_warns_and_the_run_still_ends(
     assert [step for step, _ in complete_checkpoints(folder)] == [25, 50]
 
 
+_ANALYSES: list[int] = []
+
+
+def fail_the_first_analysis(model, spec) -> dict:
+    """A benchmark's analysis that fails once: its run is killed after training, before its result is written."""
+    _ANALYSES.append(int(model.num_timesteps))
+    if len(_ANALYSES) == 1:
+        raise RuntimeError("killed after training")
+    return {}
+
+
+def test_a_benchmark_run_killed_after_training_is_evaluated_without_training_again(tmp_path, capsys):
+    from sb3_dbc.experiments.sweep import RunSpec, train_run
+
+    env_kwargs = {"image_size": 32, "action_repeat": 8, "render_quality": "fast", "task_kwargs": {"time_limit": 2}}
+    model_kwargs = {"batch_size": 8, "learning_starts": 20, "buffer_size": 100}
+    model_kwargs["policy_kwargs"] = {"net_arch": [16, 16], "features_extractor_kwargs": {"features_dim": 8}}
+    spec = RunSpec(
+        "dbcsac", "cartpole", "swingup", 0, TOTAL, str(tmp_path / "run"), env_kwargs=env_kwargs,
+        model_kwargs=model_kwargs, final_episodes=1, checkpoint_freq=25, analysis="fail_the_first_analysis",
+        analysis_module=__name__,
+    )  # fmt: skip
+    _ANALYSES.clear()
+    with pytest.raises(RuntimeError, match="killed after training"):
+        train_run(spec)
+    checkpoints = tmp_path / "run" / "checkpoints"
+    final = latest_checkpoint(checkpoints)
+    assert final.name == f"step_{TOTAL}"
+    manifest = json.loads((final / "manifest.json").read_text())
+    capsys.readouterr()
+    result = train_run(spec)
+    assert f"{tmp_path / 'run'}: the run already finished at step {TOTAL}; not trained again" in capsys.readouterr().out
+    assert result["resumed_from"] == TOTAL and _ANALYSES == [TOTAL, TOTAL]
+    assert result["counters"]["n_updates"] == manifest["n_updates"] == TOTAL - 20  # no update since the end
+    assert [point["timesteps"] for point in result["curve"]] == [TOTAL]  # the final evaluation, once
+
+
 def test_bad_arguments_name_the_value(tmp_path):
     with pytest.raises(ValueError, match="save_freq must be an integer >= 1, got 0"):
         ResumableCheckpoint(tmp_path, save_freq=0)

@@ -75,3 +75,47 @@ def test_step_ticks_are_short_labels():
     from sb3_dbc.plotting import _steps_label
 
     assert [_steps_label(x) for x in (0, 950, 20_000, 100_000, 1_500_000)] == ["0", "950", "20k", "100k", "1.5M"]
+
+
+def test_plot_names_the_asked_for_algorithms_and_envs_that_have_no_runs(tmp_path, capsys):
+    from sb3_dbc.cli import main
+
+    env_a, env_b, env_c = "sb3_dbc/cheetah-run-v0", "sb3_dbc/walker-walk-v0", "sb3_dbc/finger-spin-v0"
+    logs = tmp_path / "logs"
+    write_run(logs, "dbcsac", env_a, 1, [10, 20], [[1.0], [2.0]], env_kwargs={"action_repeat": 4})
+    write_run(logs, "dbcsac", env_b, 1, [10, 20], [[1.0], [2.0]], env_kwargs={"action_repeat": 2})
+    write_run(logs, "drq", env_b, 1, [10, 20], [[1.0], [5.0]], env_kwargs={"action_repeat": 2})
+    write_run(logs, "drq", env_a, 2, None, None, env_kwargs={"action_repeat": 4})  # crashed before its first evaluation
+    png = str(tmp_path / "c.png")
+
+    def plot(*args: str) -> tuple[int, list[str]]:
+        code = main(["plot", "-f", str(logs), "-o", png, *args])
+        return code, capsys.readouterr().err.splitlines()
+
+    code, lines = plot("--algos", "dbcsac", "sac", "--env", env_a)
+    assert code == 0
+    assert lines == [
+        f"sb3-dbc plot: warning: no run of sac (--algos) for {env_a} under {logs} (it has no folder sac; its algorithm "
+        "folders: dbcsac, drq): it is not in the figure"
+    ]
+    code, lines = plot("--algos", "dbcsac", "drq", "dbcsca", "--env", env_a, env_b, env_c)
+    assert code == 0
+    assert lines[0].startswith(f"sb3-dbc plot: warning: Skipped run {logs / 'drq' / 'sb3_dbc-cheetah-run-v0_2'}: ")
+    assert lines[1:] == [
+        f"sb3-dbc plot: warning: no run of dbcsac, drq, dbcsca for {env_c} (--env) under {logs} has a curve: it has no panel",
+        f"sb3-dbc plot: warning: no run of drq (--algos) for {env_a} under {logs} with a curve (the skipped runs are "
+        "named above): those panels have no line for it",
+        f"sb3-dbc plot: warning: no run of dbcsca (--algos) for {env_a}, {env_b} under {logs} (it has no folder dbcsca; "
+        "its algorithm folders: dbcsac, drq): it is not in the figure",
+    ]
+    # Every folder (no --algos) is no request for each algorithm: only the env without a panel is named.
+    code, lines = plot("--env", env_a, env_c)
+    assert code == 0 and lines[1:] == [
+        f"sb3-dbc plot: warning: no run of dbcsac, drq for {env_c} (--env) under {logs} has a curve: it has no panel"
+    ]
+    # None of the asked-for algorithms has a run: an error.
+    code, lines = plot("--algos", "sac", "ppo", "--env", env_a)
+    assert code == 2 and lines == [
+        f"sb3-dbc plot: error: No run of ['sac', 'ppo'] on ['{env_a}'] under {logs} (expected folders like "
+        f"{logs / 'sac' / 'sb3_dbc-cheetah-run-v0_1'})"
+    ]

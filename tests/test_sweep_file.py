@@ -9,7 +9,7 @@ import pytest
 import yaml
 
 from sb3_dbc.cli import main
-from sb3_dbc.cli.sweep import load_sweep
+from sb3_dbc.cli.sweep import load_sweep, report, train_zoo_run
 
 SWEEPS = Path(__file__).resolve().parents[1] / "zoo_configs" / "sweeps"
 ENV = "sb3_dbc/cartpole-swingup-v0"
@@ -80,6 +80,13 @@ def test_a_config_entry_is_the_base_and_the_env_kwargs_merge_over_it():
         ({"seeds": [0, 0]}, "seeds must be a list of distinct integers >= 0, got [0, 0]"),
         ({"n_timesteps": 0}, "n_timesteps must be an integer >= 1, got 0"),
         ({"methods": {"dbcsac": {"config": "missing.yml"}}}, "methods.dbcsac.config: missing.yml does not exist"),
+        ({"envs": {ENV: {"imagesize": 32}}}, f"envs.{ENV}.imagesize (run "),
+        (
+            {"methods": {"dbcsac": {"hyperparams": {"eval_env_kwargs": {"distracter": "video"}}}}},
+            "methods.dbcsac.hyperparams.eval_env_kwargs.distracter (run ",
+        ),
+        ({"grid": {"env_kwargs": [{"frame_stak": 2}]}}, "grid.env_kwargs.frame_stak (run "),
+        ({"envs": {ENV: ["image_size", 32]}}, f"envs.{ENV} must be a mapping of env_kwargs (or empty)"),
     ],
 )
 def test_a_bad_sweep_file_is_one_line_naming_the_key_before_any_run(tmp_path, capsys, overrides, message):
@@ -88,6 +95,26 @@ def test_a_bad_sweep_file_is_one_line_naming_the_key_before_any_run(tmp_path, ca
     assert len(error.splitlines()) == 1 and error.startswith(f"sb3-dbc sweep: error: sweep file {tmp_path / 'sweep.yml'}: ")
     assert message in error
     assert not (tmp_path / "out").exists()  # nothing started
+
+
+def test_a_misspelt_env_kwarg_names_the_run_and_the_accepted_keys_before_ray_starts(tmp_path, capsys, monkeypatch):
+    import sb3_dbc.cli.sweep as sweep_module
+
+    def no_ray(*args, **kwargs):
+        raise AssertionError("Ray was started")
+
+    monkeypatch.setattr(sweep_module, "import_ray", no_ray)
+    code, error = run_cli(sweep_file(tmp_path, envs={ENV: {"image_size": 32, "imagesize": 32}}), tmp_path, capsys)
+    assert code == 2 and len(error.splitlines()) == 1
+    run = tmp_path / "out" / "base" / "dbcsac" / "sb3_dbc-cartpole-swingup-v0_1"
+    assert f"envs.{ENV}.imagesize (run {run} and its 1 other seed(s)): unknown env keyword argument 'imagesize' " in error
+    assert f"for {ENV} (did you mean 'image_size'?); accepted: action_repeat, background, " in error
+    # The distractor options make_dmc_env hands to its distractor spec, and gym.make's own, are accepted.
+    accepted = error.split("; accepted: ")[1].split(", ")
+    assert {"video_dir", "video_count", "grayscale_background", "max_episode_steps", "task_kwargs"} <= set(accepted)
+    assert len(error) < 1000 and not (tmp_path / "out").exists()
+    good = {ENV: {"image_size": 32, "video_count": 2, "distractor": "video", "max_episode_steps": 10}}
+    assert len(load_sweep(sweep_file(tmp_path, envs=good), tmp_path / "out")) == 4
 
 
 def test_without_the_ray_extra_the_command_says_how_to_install_it(tmp_path, capsys, monkeypatch):
@@ -101,3 +128,57 @@ def test_without_the_ray_extra_the_command_says_how_to_install_it(tmp_path, caps
 def test_bad_resources_are_refused(tmp_path, capsys):
     code = main(["sweep", str(sweep_file(tmp_path)), "--output", str(tmp_path / "out"), "--cpus-per-run", "0"])
     assert code == 2 and "cpus_per_run must be a number > 0, got 0.0" in capsys.readouterr().err
+
+
+def test_a_run_that_finished_before_its_result_was_written_is_not_trained_again(tmp_path, capsys):
+    """A worker that died after training, before writing result.json: the retry, from the run's checkpoints or
+    afresh, writes the result and changes nothing else in the run's folder."""
+    import torch as th
+
+    tiny = {"buffer_size": 100, "batch_size": 8, "learning_starts": 20}
+    tiny["policy_kwargs"] = "dict(net_arch=[16, 16], features_extractor_kwargs=dict(features_dim=8))"
+    env_kwargs = {"image_size": 32, "action_repeat": 8, "render_quality": "fast", "task_kwargs": {"time_limit": 2}}
+    path = sweep_file(
+        tmp_path, methods={"dbcsac": {"hyperparams": tiny}}, envs={ENV: env_kwargs}, seeds=[0], n_timesteps=60, eval_freq=30
+    )
+    (spec,) = load_sweep(path, tmp_path / "out")
+    threads = th.get_num_threads()
+    try:
+        first = train_zoo_run(spec, checkpoint_freq=25, device="cpu")
+        folder = Path(spec.folder)
+        assert first["counters"]["num_timesteps"] == 60 and first["final_return"] is not None
+        (folder / "result.json").unlink()
+        capsys.readouterr()
+
+        def files() -> dict[str, tuple[int, bytes]]:
+            return {
+                str(item.relative_to(folder)): (item.stat().st_mtime_ns, item.read_bytes())
+                for item in sorted(folder.rglob("*"))
+                if item.is_file() and item.name != "result.json"
+            }
+
+        before = files()
+        for checkpoint_freq in (25, 0):  # resumed from its checkpoints, or started afresh
+            result = train_zoo_run(spec, checkpoint_freq=checkpoint_freq, device="cpu")
+            out = capsys.readouterr().out
+            assert f"{folder}: the run already finished at step 60 (its n_timesteps: 60); not trained again" in out
+            assert files() == before
+            assert result["counters"] == first["counters"] and result["final_return"] == first["final_return"]
+            assert result["trained_before"] and "trained by an earlier attempt (not trained again)" in report(result)
+            assert (folder / "result.json").is_file()
+        # Another config entry in the same folder is another run: trained afresh.
+        (folder / "result.json").unlink()
+        (spec,) = load_sweep(
+            sweep_file(
+                tmp_path,
+                methods={"dbcsac": {"hyperparams": {**tiny, "batch_size": 4}}},
+                envs={ENV: env_kwargs},
+                seeds=[0],
+                n_timesteps=30,
+            ),
+            tmp_path / "out",
+        )
+        result = train_zoo_run(spec, checkpoint_freq=0, device="cpu")
+        assert "trained_before" not in result and result["counters"]["num_timesteps"] == 30
+    finally:
+        th.set_num_threads(threads)

@@ -238,6 +238,19 @@ def _check_n_timesteps(argv: Sequence[str]) -> None:
         )
 
 
+def _warn_if_device_missing(algo: str, device: str) -> None:
+    """Warn (once) when ``--device`` names CUDA and there is none: SB3's algorithms then train on the CPU without a
+    word. The package's methods warn themselves, when the model is built."""
+    from rl_zoo3.utils import ALGOS
+
+    from sb3_dbc.common.devices import resolve_device
+    from sb3_dbc.objective_sac import ObjectiveSAC
+
+    algo_class = ALGOS[algo]
+    if not (isinstance(algo_class, type) and issubclass(algo_class, ObjectiveSAC)):
+        resolve_device(device)
+
+
 def _register() -> None:
     from sb3_dbc.common.extras import install_hint
 
@@ -272,7 +285,8 @@ CHECKPOINT_HELP = f"""{PROG} train adds to rl_zoo3's flags:
                         VecNormalize statistics) every N agent steps into <run folder>/checkpoints/step_<step>
   --keep-checkpoints K  keep the K newest complete checkpoints (default 2; 0 keeps all)
   --resume RUN_FOLDER   continue a killed run from its newest complete checkpoint to its n_timesteps, in the same
-                        folder (flags given with it are added after the original command's, e.g. --device cuda)
+                        folder (flags given with it are added after the original command's, e.g. --device cuda);
+                        a run that already finished is left as it is
 """
 _CHECKPOINT_FLAGS = ("--checkpoint-freq", "--keep-checkpoints", "--resume")
 
@@ -324,13 +338,27 @@ def _resumable_manager(argv: list[str], base: type) -> type:
         if original is None:
             raise CLIError(f"--resume {known.resume}: {newest} was not written by {PROG} train (no command line in it)")
         callback = manifest["extra"].get("callback", {})
+        given = _without_checkpoint_flags(argv)
+        n_timesteps = _peek(given, (("-n", "--n-timesteps"), {"dest": "n_timesteps", "default": None})).n_timesteps
+        if n_timesteps is not None and n_timesteps != str(manifest["total_timesteps"]):
+            raise CLIError(
+                f"--resume {known.resume} -n {n_timesteps}: a resumed run continues to the n_timesteps it was started "
+                f"with ({manifest['total_timesteps']}); -n cannot change it (train a new run for another total)"
+            )
+        from sb3_dbc.checkpoints import finished_run
+        from sb3_dbc.zoo_logs import env_folder_name
+
+        # rl_zoo3 saves the final model as <run>/<env>.zip: it tells a run of an older version that finished.
+        env_id = _peek(original, (("--env",), {"default": None})).env
+        final_model = run / f"{env_folder_name(env_id)}.zip" if env_id else None
         settings.update(
             checkpoint_freq=callback.get("save_freq", 0),
             keep_checkpoints=callback.get("keep_last"),
             # The original flags, then the ones given with --resume (argparse: the last one wins).
-            command_argv=[*original, *_without_checkpoint_flags(argv)],
+            command_argv=[*original, *given],
             resume_run=run,
             resume_manifest=manifest,
+            resume_finished=finished_run(run / "checkpoints", final_model),
         )
     return type(base.__name__, (base,), settings)
 
@@ -346,6 +374,14 @@ def train_command(argv: Sequence[str], manager_base: type | None = None) -> int:
 
     argv = list(argv)
     manager = _resumable_manager(argv, manager_base or DBCExperimentManager)
+    finished = getattr(manager, "resume_finished", None)
+    if finished is not None and not _wants_help(argv):
+        # Nothing is built or opened: rl_zoo3 would rewrite the final model, the monitor files and the evaluations.
+        print(
+            f"{manager.resume_run}: the run already finished at step {finished[0]} (its n_timesteps: {finished[1]}); "
+            "nothing to resume, nothing changed"
+        )
+        return 0
     argv = list(manager.command_argv) if manager.resume_run is not None else _without_checkpoint_flags(argv)
     if _wants_help(argv):
         print(CHECKPOINT_HELP)
@@ -357,8 +393,10 @@ def train_command(argv: Sequence[str], manager_base: type | None = None) -> int:
             (("-conf", "--conf-file"), {"dest": "conf_file"}),
             (("--storage",), {}),
             (("--gym-packages",), {"nargs": "+", "default": []}),
+            (("--device",), {"default": "auto"}),
         )
         algo = _check_algo_and_env(known, argv)
+        _warn_if_device_missing(algo, known.device)
         conf, add_conf = resolve_config(algo, known.conf_file)
         if add_conf:
             argv += ["-conf", conf]
@@ -593,6 +631,49 @@ def _register_env_ids_quietly() -> list[str]:
     return register_env_ids()
 
 
+def _plot_gaps(
+    log_folder: Path,
+    asked: Sequence[str],
+    algos: Sequence[str],
+    env_ids: Sequence[str],
+    rows: Sequence[dict[str, Any]],
+    action_repeat: int | None,
+) -> list[str]:
+    """What ``plot`` was asked for and has no curve of (when none of it has one, ``summarize_runs`` already refused).
+
+    :param log_folder: the log folder.
+    :param asked: the algorithms given with ``--algos`` (none: every folder, which is not a request for each).
+    :param algos: the algorithms plotted for.
+    :param env_ids: the ``--env`` ids.
+    :param rows: the final-return rows (a ``"mean"`` row per plotted env and algorithm).
+    :param action_repeat: ``--action-repeat``.
+    :return: one line per env id without a panel, then per asked-for algorithm missing from some panels.
+    """
+    from sb3_dbc.zoo_logs import env_folder_name, find_runs
+
+    plotted = {(row["env"], row["algo"]) for row in rows if row["row"] == "mean"}
+    no_panel = [env_id for env_id in env_ids if not any((env_id, algo) in plotted for algo in algos)]
+    lines = [
+        f"no run of {', '.join(algos)} for {env_id} (--env) under {log_folder} has a curve: it has no panel"
+        for env_id in no_panel
+    ]
+    for algo in asked:
+        missing = [env_id for env_id in env_ids if env_id not in no_panel and (env_id, algo) not in plotted]
+        if not missing:
+            continue
+        if not (log_folder / algo).is_dir():
+            folders = sorted(path.name for path in log_folder.iterdir() if path.is_dir())
+            why = f"(it has no folder {algo}; its algorithm folders: {', '.join(folders)})"
+        elif any(find_runs(log_folder, algo, env_id, action_repeat) for env_id in missing):
+            why = "with a curve (the skipped runs are named above)"
+        else:
+            why = f"(expected folders like {log_folder / algo / env_folder_name(missing[0])}_1)"
+        in_panels = len(env_ids) - len(no_panel)
+        left_out = "it is not in the figure" if len(missing) == in_panels else "those panels have no line for it"
+        lines.append(f"no run of {algo} (--algos) for {', '.join(missing)} under {log_folder} {why}: {left_out}")
+    return lines
+
+
 def plot_command(argv: Sequence[str]) -> int:
     """``sb3-dbc plot``: learning curves (mean +- standard error over seeds, x in environment steps) and a CSV."""
     from sb3_dbc import plotting
@@ -638,6 +719,8 @@ def plot_command(argv: Sequence[str]) -> int:
             print(f"{PROG} plot: warning: {warning.message}", file=sys.stderr)
         else:
             warnings.warn_explicit(warning.message, warning.category, warning.filename, warning.lineno)
+    for line in _plot_gaps(log_folder, args.algos or [], algos, args.env, rows, args.action_repeat):
+        print(f"{PROG} plot: warning: {line}", file=sys.stderr)
     for row in rows:
         if row["row"] == "mean":
             final = format_mean_sem(row["final_return"], row["sem"], separator=" +- ")

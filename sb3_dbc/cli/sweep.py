@@ -21,7 +21,9 @@ Each run is ``sb3-dbc train`` (rl_zoo3 with :class:`~sb3_dbc.zoo.DBCExperimentMa
 ``<output>/<grid point>/<method>/<env folder>_<seed + 1>``, so ``sb3-dbc plot -f <output>/<grid point>`` draws the
 methods over seeds and ``sb3-dbc enjoy -f <output>/<grid point> --algo <algo> --exp-id <seed + 1>`` replays one.
 A run that finished writes ``result.json`` into its folder and is never run again; with ``--checkpoint-freq`` a run
-whose worker died continues from its newest checkpoint (``sb3-dbc train --resume``), else it starts again.
+whose worker died continues from its newest checkpoint (``sb3-dbc train --resume``), else it starts again. A run
+whose worker died after training, before its ``result.json`` (its final model reached ``n_timesteps``, with the same
+config entry), is not trained again: its ``result.json`` is written from what it saved.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from __future__ import annotations
 import argparse
 import copy
 import functools
+import importlib
 import inspect
 import itertools
 import json
@@ -52,6 +55,7 @@ from sb3_dbc.cli.commands import (
     load_yaml,
     train_command,
 )
+from sb3_dbc.common.checks import close_match_hint
 from sb3_dbc.experiments.benchmark_cli import add_ray_arguments, ray_options
 from sb3_dbc.experiments.ray_backend import ATTEMPTS_FILE, import_ray
 from sb3_dbc.experiments.sweep import THREADS_VARIABLE, prepare_run_process, run_sweep
@@ -123,6 +127,67 @@ def accepted_hyperparameters(algo_class: type) -> set[str] | None:
         if not any(p.kind == p.VAR_KEYWORD for p in parameters):
             return names
     return None
+
+
+def accepted_env_kwargs(env_id: str) -> list[str] | None:
+    """The keyword arguments ``gym.make(env_id, ...)`` takes: its entry point's, the fields of
+    :class:`~sb3_dbc.envs.distractor_registry.DistractorSpec` for the package's builders (which hand their
+    ``**distractor_options`` to :func:`~sb3_dbc.envs.distractor_registry.distractor_spec`), and ``gym.make``'s own.
+
+    :param env_id: a registered Gymnasium id.
+    :return: the names, sorted; ``None`` if any name may be accepted (an entry point of another package taking
+        ``**kwargs``, or one that cannot be inspected).
+    """
+    import gymnasium as gym
+
+    from sb3_dbc.envs.distractor_registry import DISTRACTOR_ARGUMENTS
+
+    entry_point = gym.spec(env_id).entry_point
+    if isinstance(entry_point, str):
+        module, _, name = entry_point.partition(":")
+        try:
+            entry_point = getattr(importlib.import_module(module), name)
+        except (ImportError, AttributeError):
+            return None
+    try:
+        parameters = list(inspect.signature(entry_point).parameters.values())
+    except (TypeError, ValueError):
+        return None
+    keyword = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    names = {p.name for p in parameters if p.kind in keyword}
+    if any(p.kind == p.VAR_KEYWORD for p in parameters):
+        if not getattr(entry_point, "__module__", "").startswith("sb3_dbc."):
+            return None
+        names |= set(DISTRACTOR_ARGUMENTS)
+    names |= {p.name for p in inspect.signature(gym.make).parameters.values() if p.kind in keyword and p.name != "id"}
+    return sorted(names)
+
+
+def _check_env_kwargs(path: Path, env_id: str, layers: list[tuple[str, Any]], run: Path, n_seeds: int) -> None:
+    """Refuse an env keyword argument that the env of ``env_id`` does not take, naming where it is set and the run.
+
+    :param path: the sweep file.
+    :param env_id: the runs' env id.
+    :param layers: ``(where, env kwargs)`` from the highest priority to the lowest (the sweep file's ``envs``, the
+        grid, the method's hyperparams, its config entry).
+    :param run: the folder of the first run with these env kwargs.
+    :param n_seeds: how many runs (seeds) share them.
+    """
+    for where, kwargs in layers:
+        if kwargs is not None and not isinstance(kwargs, dict):
+            raise _fail(path, f"{where} must be a mapping of env keyword arguments, got {kwargs!r}")
+    accepted = accepted_env_kwargs(env_id)
+    if accepted is None:
+        return
+    for where, kwargs in layers:
+        for key in kwargs or {}:
+            if key not in accepted:
+                others = f" and its {n_seeds - 1} other seed(s)" if n_seeds > 1 else ""
+                raise _fail(
+                    path,
+                    f"{where}.{key} (run {run}{others}): unknown env keyword argument {key!r} for {env_id}"
+                    f"{close_match_hint(key, accepted)}; accepted: {', '.join(accepted)}",
+                )
 
 
 def _grid_points(path: Path, grid: Any) -> list[tuple[str, dict[str, Any]]]:
@@ -220,6 +285,15 @@ def _method_specs(
         entry = _config_entry(path, method, settings.get("config"), env_id)
         for point, overrides in points:
             _check_hyperparameters(path, method, ALGOS[algo], entry, hyperparams, overrides)
+            first_run = output / point / method / f"{env_id.replace('/', '-')}_{content['seeds'][0] + 1}"
+            config = f"methods.{method}.config ({settings.get('config')}, entry {env_id!r})"
+            for key in ("env_kwargs", "eval_env_kwargs"):  # the evaluation env takes the same keywords
+                layers = [(f"grid.{key}", overrides.get(key)), (f"methods.{method}.hyperparams.{key}", hyperparams.get(key))]
+                if key == "env_kwargs":
+                    layers.insert(0, (f"envs.{env_id}", env_kwargs))
+                _check_env_kwargs(
+                    path, env_id, [*layers, (f"{config}.{key}", entry.get(key))], first_run, len(content["seeds"])
+                )
             merged = {"policy": "CnnPolicy", **entry, **hyperparams, **overrides}
             merged_env_kwargs = {**(merged.get("env_kwargs") or {}), **(env_kwargs or {})}
             if merged_env_kwargs:
@@ -239,8 +313,10 @@ def load_sweep(path: str | os.PathLike, output: str | os.PathLike) -> list[ZooRu
     Read and check a sweep file; its runs, method by method, then env id, grid point and seed.
 
     Everything is checked before any run starts: the keys, the algorithms (rl_zoo3's ``ALGOS`` with the package's
-    methods), the env ids, the config files and their entries, the grid, and every hyperparameter name against the
-    algorithm's constructor (a name the method does not take is refused here, not an hour into the sweep).
+    methods), the env ids, the config files and their entries, the grid, every hyperparameter name against the
+    algorithm's constructor and every env keyword argument (``env_kwargs``, ``eval_env_kwargs``) against the env's
+    (:func:`accepted_env_kwargs`): a name the method or env does not take is refused here, not an hour into the
+    sweep (values are checked when each run makes its env).
 
     :param path: the sweep file.
     :param output: the sweep's output folder.
@@ -297,6 +373,33 @@ def _clear_folder(folder: Path) -> None:
             shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
 
 
+def _trained_before(spec: ZooRunSpec, folder: Path) -> dict[str, int] | None:
+    """The counters of the final model in ``folder`` if an earlier attempt trained this cell, with the same config
+    entry, to its ``n_timesteps`` (its worker died after training, before writing ``result.json``), else ``None``.
+
+    :param spec: the cell.
+    :param folder: its run folder.
+    :return: ``num_timesteps`` and ``n_updates`` (from the model zip, nothing unpickled), and ``buffer_size`` when
+        the run wrote a checkpoint at its last step.
+    """
+    from sb3_dbc.checkpoints import complete_checkpoints, saved_counters
+    from sb3_dbc.checkpoints.layout import read_manifest
+    from sb3_dbc.zoo_logs import env_folder_name
+
+    config = folder / CONFIG_FILE
+    expected = yaml.safe_load(yaml.safe_dump({spec.env_id: spec.hyperparams}, sort_keys=False))
+    if not config.is_file() or yaml.safe_load(config.read_text()) != expected:
+        return None
+    saved = saved_counters(folder / f"{env_folder_name(spec.env_id)}.zip")  # rl_zoo3's final model
+    if saved is None or saved["num_timesteps"] < spec.hyperparams["n_timesteps"]:
+        return None  # not there, or saved by a run stopped early (rl_zoo3 saves on Ctrl-C too)
+    counters = {"num_timesteps": saved["num_timesteps"], "n_updates": saved["n_updates"]}
+    for step, path in complete_checkpoints(folder / "checkpoints"):
+        if step == saved["num_timesteps"]:
+            counters["buffer_size"] = read_manifest(path)["replay_transitions"] // saved["n_envs"]
+    return counters
+
+
 def train_zoo_run(spec: ZooRunSpec, checkpoint_freq: int = 0, device: str = "auto") -> dict[str, Any]:
     """
     Train one cell with ``sb3-dbc train``'s code path and write ``<folder>/result.json``; return the result.
@@ -304,6 +407,8 @@ def train_zoo_run(spec: ZooRunSpec, checkpoint_freq: int = 0, device: str = "aut
     :param spec: the cell.
     :param checkpoint_freq: ``train --checkpoint-freq`` (0: none). With checkpoints, a folder holding a complete
         one (an attempt that was killed) continues from it (``train --resume``); otherwise the folder starts afresh.
+        Either way a folder whose run already finished (its final model reached ``n_timesteps``) is not trained
+        again: only its ``result.json`` is written.
     :param device: ``train --device``.
     """
     from sb3_dbc.checkpoints import complete_checkpoints
@@ -311,32 +416,44 @@ def train_zoo_run(spec: ZooRunSpec, checkpoint_freq: int = 0, device: str = "aut
     prepare_run_process()
     threads = int(os.environ.get(THREADS_VARIABLE, "1"))
     folder = Path(spec.folder)
-    complete = complete_checkpoints(folder / "checkpoints") if checkpoint_freq > 0 else []
-    resumed_from = None
-    if complete:
-        resumed_from = complete[-1][0]
-        argv = ["--resume", str(folder), "--device", device, "--num-threads", str(threads)]
-    else:
-        _clear_folder(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        (folder / CONFIG_FILE).write_text(yaml.safe_dump({spec.env_id: spec.hyperparams}, sort_keys=False))
-        argv = [
-            "--algo", spec.algo, "--env", spec.env_id, "-conf", str(folder / CONFIG_FILE), "--seed", str(spec.seed),
-            "-f", str(folder.parents[1]), "--eval-freq", str(spec.eval_freq), "--eval-episodes",
-            str(spec.eval_episodes), "--device", device, "--num-threads", str(threads), "--verbose", "0",
-        ]  # fmt: skip
-        if checkpoint_freq > 0:
-            argv += ["--checkpoint-freq", str(checkpoint_freq), "--keep-checkpoints", "1"]
     start = time.perf_counter()
-    _LAST_RUN.clear()
-    train_command(argv, manager_base=_sweep_manager(folder))
+    resumed_from = None
+    trained_before = _trained_before(spec, folder)
+    if trained_before is not None:
+        print(
+            f"{folder}: the run already finished at step {trained_before['num_timesteps']} (its n_timesteps: "
+            f"{spec.hyperparams['n_timesteps']}); not trained again, only its result.json is written",
+            flush=True,
+        )
+        counters = trained_before
+    else:
+        complete = complete_checkpoints(folder / "checkpoints") if checkpoint_freq > 0 else []
+        if complete:
+            resumed_from = complete[-1][0]
+            argv = ["--resume", str(folder), "--device", device, "--num-threads", str(threads)]
+        else:
+            _clear_folder(folder)
+            folder.mkdir(parents=True, exist_ok=True)
+            (folder / CONFIG_FILE).write_text(yaml.safe_dump({spec.env_id: spec.hyperparams}, sort_keys=False))
+            argv = [
+                "--algo", spec.algo, "--env", spec.env_id, "-conf", str(folder / CONFIG_FILE), "--seed", str(spec.seed),
+                "-f", str(folder.parents[1]), "--eval-freq", str(spec.eval_freq), "--eval-episodes",
+                str(spec.eval_episodes), "--device", device, "--num-threads", str(threads), "--verbose", "0",
+            ]  # fmt: skip
+            if checkpoint_freq > 0:
+                argv += ["--checkpoint-freq", str(checkpoint_freq), "--keep-checkpoints", "1"]
+        _LAST_RUN.clear()
+        train_command(argv, manager_base=_sweep_manager(folder))
+        counters = dict(_LAST_RUN)
     result: dict[str, Any] = {
         "spec": asdict(spec),
         "seconds": time.perf_counter() - start,
         "resumed_from": resumed_from,
-        "counters": dict(_LAST_RUN),
+        "counters": counters,
         "final_return": None,
     }
+    if trained_before is not None:
+        result["trained_before"] = True  # its seconds are this call's, not the training's
     evaluations = folder / "evaluations.npz"
     if evaluations.is_file():
         import numpy as np
@@ -353,6 +470,8 @@ def report(result: dict[str, Any]) -> str:
     spec = result["spec"]
     final = "no evaluation" if result.get("final_return") is None else f"return {result['final_return']:.1f}"
     resumed = f", resumed at step {result['resumed_from']}" if result.get("resumed_from") else ""
+    if result.get("trained_before"):
+        resumed = ", trained by an earlier attempt (not trained again)"
     return f"{spec['grid_point']} {spec['method']} {spec['env_id']} seed {spec['seed']}: {final}{resumed}"
 
 

@@ -451,7 +451,8 @@ class LoopProfile:
 
 def train_run(spec: RunSpec) -> dict[str, Any]:
     """Train one run, evaluate it and write ``<folder>/result.json``; return the result. A spec with
-    ``checkpoint_freq`` continues from its newest checkpoint if an earlier call was killed."""
+    ``checkpoint_freq`` continues from its newest checkpoint if an earlier call was killed; one killed after
+    training (its newest checkpoint is at its last step) is evaluated without training again."""
     prepare_run_process()
     import importlib
 
@@ -479,6 +480,8 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
             model, _ = load_checkpoint(checkpoints, env, device=spec.model_kwargs.get("device", "auto"))
             resumed_from = int(model.num_timesteps)
             curve.resume_at(resumed_from)
+            if resumed_from >= spec.steps:  # its checkpoint at the last step: killed after training, before its result
+                print(f"{folder}: the run already finished at step {resumed_from}; not trained again, evaluated", flush=True)
         else:
             model = make_model(spec, env)
             curve.resume_at(0)
@@ -510,7 +513,9 @@ def train_run(spec: RunSpec) -> dict[str, Any]:
     train_seconds = time.perf_counter() - start
     evaluation_start = time.perf_counter()
     if curve is not None:
-        returns = curve.evaluate(model, spec.steps, spec.final_episodes)  # the curve's last point
+        # The curve's last point; a run killed after it (resumed from its last step's checkpoint) keeps it.
+        final = [point for point in curve.points if point["timesteps"] == spec.steps]
+        returns = final[0]["returns"] if final else curve.evaluate(model, spec.steps, spec.final_episodes)
     else:
         final_env = Monitor(make_dmc_env(spec.domain, spec.task, seed=spec.seed + 2000, **eval_kwargs))
         returns = _evaluate(model, final_env, spec.final_episodes)

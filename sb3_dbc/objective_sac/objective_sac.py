@@ -21,11 +21,12 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.preprocessing import is_image_space
 from stable_baselines3.common.save_util import recursive_getattr
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
-from stable_baselines3.common.utils import get_device, update_learning_rate
+from stable_baselines3.common.utils import update_learning_rate
 
 from sb3_dbc.buffers import DictFrameStackReplayBuffer, FrameStackReplayBuffer, frame_stack_from_env
 from sb3_dbc.common.augmentation import check_augmentation
 from sb3_dbc.common.checks import check_bool, check_int
+from sb3_dbc.common.devices import resolve_device
 from sb3_dbc.common.extras import require_tensorboard
 from sb3_dbc.common.freezing import freeze_encoder
 from sb3_dbc.common.precision import check_precision
@@ -285,7 +286,8 @@ class ObjectiveSAC(GradientStep, SAC):
         self.augmentation_kwargs = check_augmentation(augmentation, augmentation_kwargs)
         self.initial_update_burst = check_int("initial_update_burst", initial_update_burst, 0, why=" (0: off)")
         self._initial_burst_done = False  # saved with the model: a loaded model never bursts again
-        check_precision(precision, get_device(device))
+        # SB3 falls back to the CPU without a word where CUDA is asked for and missing: say so, once.
+        check_precision(precision, resolve_device(device))
         scaffold = dict(batch_size=batch_size, tau=tau, gamma=gamma, learning_rate=learning_rate, ent_coef=ent_coef)
         check_arguments(self, env, target_update_interval, policy_kwargs, ObjectiveSAC.__init__, **scaffold)
         super().__init__(
