@@ -1,6 +1,7 @@
 """sb3_dbc.objectives.distances: the distance functions against hand-computed values, the table of distances, and
 BisimulationObjective with each entry (a new distance is one entry there and its hand-value test here)."""
 
+import dataclasses
 import inspect
 import math
 
@@ -218,3 +219,63 @@ def test_max_norm_uses_the_distances_norm():
 def test_bisimulation_objective_errors(kwargs, message):
     with pytest.raises(ValueError, match=message):
         BisimulationObjective(3, ACTIONS, **kwargs)
+
+
+def test_running_reward_scale_is_the_mean_then_an_ema_hand_values():
+    from sb3_dbc.objectives.distances import update_running_scale
+
+    f64 = th.float64
+    scale = update_running_scale(th.tensor(123.0, dtype=f64), th.tensor(0), th.tensor(2.0))  # weight 1: the batch's
+    assert scale.item() == pytest.approx(2.0)
+    scale = update_running_scale(scale, th.tensor(1), th.tensor(4.0))  # weight 1/2: mean of 2 and 4
+    assert scale.item() == pytest.approx(3.0)
+    scale = update_running_scale(scale, th.tensor(2), th.tensor(6.0))  # weight 1/3: mean of 2, 4, 6
+    assert scale.item() == pytest.approx(4.0)
+    # After 1 / momentum batches the weight stays at the momentum: 0.9 * 4 + 0.1 * 14 = 5.
+    assert update_running_scale(th.tensor(4.0, dtype=f64), th.tensor(50), th.tensor(14.0), momentum=0.1).item() == (
+        pytest.approx(5.0)
+    )
+    assert scale.dtype == f64
+
+
+def test_normalized_bisim_rewards_hand_values():
+    from sb3_dbc.objectives.distances import MIN_REWARD_SCALE, normalized_bisim_rewards
+
+    rewards = t([[1.0], [3.0]])
+    # (1 - 0.9) * r / 2
+    assert th.allclose(normalized_bisim_rewards(rewards, th.tensor(2.0, dtype=th.float64), 0.9), t([[0.05], [0.15]]))
+    # A scale below the guard divides by the guard, not by zero.
+    guarded = normalized_bisim_rewards(rewards, th.tensor(0.0), 0.5)
+    assert th.allclose(guarded, t([[0.5 / MIN_REWARD_SCALE], [1.5 / MIN_REWARD_SCALE]]))
+    assert normalized_bisim_rewards(rewards, th.tensor(2.0, dtype=th.float64), 0.9).dtype == th.float32
+
+
+def test_objective_with_running_reward_norm_feeds_j_the_normalized_rewards_and_keeps_its_scale():
+    from sb3_dbc.objectives.distances import normalized_bisim_rewards
+
+    th.manual_seed(0)
+    objective = BisimulationObjective(4, ACTIONS, reward_norm="running", discount=0.9, bisim_distance="simsr")
+    plain = BisimulationObjective(4, ACTIONS, discount=0.9, bisim_distance="simsr")
+    batch = latent_batch(8, 4, 2)
+    std = batch.rewards.std()
+    th.manual_seed(1)
+    out = objective(batch)
+    assert objective.reward_scale.item() == pytest.approx(std.item(), rel=1e-6)  # one batch: its own std
+    assert int(objective.reward_scale_updates) == 1 and out["bisim_reward_scale"].item() == pytest.approx(std.item())
+    # J is the plain objective's on (1 - c) r / std (same weights, same random draws).
+    plain.load_state_dict(objective.state_dict(), strict=False)
+    rewards = normalized_bisim_rewards(batch.rewards, th.tensor(std.item()), 0.9)
+    th.manual_seed(1)
+    expected = plain(dataclasses.replace(batch, rewards=rewards))["bisim_loss"]
+    assert out["bisim_loss"].item() == pytest.approx(expected.item(), rel=1e-5)
+    th.manual_seed(1)
+    assert plain(batch)["bisim_loss"].item() != pytest.approx(expected.item(), rel=1e-3)
+    # In eval mode the scale is read, not updated; the state dict carries it (and an objective without the option
+    # has no such buffer, so models saved before it load unchanged).
+    objective.eval()
+    objective(batch)
+    assert int(objective.reward_scale_updates) == 1
+    assert {"reward_scale", "reward_scale_updates"} <= set(objective.state_dict())
+    assert not {"reward_scale", "reward_scale_updates"} & set(plain.state_dict())
+    with pytest.raises(ValueError, match=r"Unknown bisim_reward_norm 'ema'; accepted: None, running"):
+        BisimulationObjective(4, ACTIONS, reward_norm="ema")

@@ -368,6 +368,7 @@ def _distinct_entries():
         *((name, "dbcsac") for name in VARIANT_CONFIGS),
         ("dbcsac_robust_published.yml", "dbcsac"),
         ("drq.yml", "encodersac"),
+        ("drq_bisim.yml", "dbcsac"),
     ):
         for env_id, entry in load_config(name).items():
             key = (name, yaml.safe_dump(entry, sort_keys=True))
@@ -400,3 +401,18 @@ def test_config_entries_build_with_rl_zoo3_evaluation_rules(config_name, algo, e
         assert isinstance(model.replay_buffer, sb3_dbc.FrameStackReplayBuffer)
         assert isinstance(model.policy.critic.features_extractor, sb3_dbc.DBCEncoder)
     env.close()
+
+
+def test_drq_bisim_config_is_drq_yml_plus_dbcs_objective_and_the_study_variant():
+    from sb3_dbc.experiments.sweep import METHOD_KWARGS
+
+    drq, drq_bisim = load_config("drq.yml"), load_config("drq_bisim.yml")
+    assert set(drq_bisim) == set(drq)
+    objective = {"bisim_coef": 0.5, "transition_model": "probabilistic", "bisim_discount": 0.5}
+    for env_id, entry in drq_bisim.items():
+        assert entry == {**drq[env_id], **objective}, env_id
+    # The sweep's method is the same variant: DrQ's settings and the bisimulation discount.
+    assert METHOD_KWARGS["drq_bisim_c05"]["bisim_discount"] == 0.5
+    assert {key: METHOD_KWARGS["drq_bisim_c05"][key] for key in ("augmentation", "update_order", "encoder_tau")} == {
+        key: drq["sb3_dbc/cartpole-swingup-v0"][key] for key in ("augmentation", "update_order", "encoder_tau")
+    }

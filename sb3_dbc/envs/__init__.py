@@ -17,20 +17,34 @@ from sb3_dbc.envs.registration import (
 )
 from sb3_dbc.envs.scene_axes import DIFFICULTY_PRESETS, CameraDistraction, ColorDistraction, SceneAxesSpec
 from sb3_dbc.envs.state_distractors import STATE_DISTRACTOR_KINDS, StateDistractorWrapper
-from sb3_dbc.envs.video import VIDEO_EXTENSIONS, VideoBackground, find_video_files, split_video_files
+from sb3_dbc.envs.video import (
+    BUNDLED_CLIPS,
+    DEFAULT_CLIPS,
+    HELD_OUT_CLIPS,
+    TRAIN_CLIPS,
+    VIDEO_EXTENSIONS,
+    VideoBackground,
+    bundled_clip_files,
+    find_video_files,
+    split_video_files,
+)
 from sb3_dbc.envs.visualize import frame_strip, save_frame_strip
 from sb3_dbc.envs.wrappers import ActionRepeat, ChannelFrameStack, DmcPixelObservation, FlattenDmcState
 
 register_env_ids()  # does not import highway-env (an optional dependency)
 
 __all__ = [
+    "BUNDLED_CLIPS",
+    "DEFAULT_CLIPS",
     "DEFAULT_PHOTOS",
     "DIFFICULTY_PRESETS",
     "DISTRACTORS",
     "DISTRACTOR_KINDS",
+    "HELD_OUT_CLIPS",
     "HIGHWAY_ENV_ID",
     "PLANET_ACTION_REPEAT",
     "STATE_DISTRACTOR_KINDS",
+    "TRAIN_CLIPS",
     "VIDEO_EXTENSIONS",
     "ActionRepeat",
     "BackgroundSource",
@@ -46,6 +60,7 @@ __all__ = [
     "SceneAxesSpec",
     "StateDistractorWrapper",
     "VideoBackground",
+    "bundled_clip_files",
     "env_id",
     "find_video_files",
     "frame_strip",

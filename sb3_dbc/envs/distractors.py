@@ -9,10 +9,11 @@ Sources here:
 
 * :class:`IdealGasBackground` ("ideal_gas", the paper's "simple distractors"): discs moving
   like an ideal gas, simulated live (not a pre-rendered file);
-* :class:`PhotoPanBackground`: the offline default for "video" when no ``video_dir`` is given:
-  slow pans and zooms over photographs bundled with scikit-image;
-* :class:`~sb3_dbc.envs.video.VideoBackground` (in :mod:`sb3_dbc.envs.video`): the user's
-  video files, e.g. Kinetics "driving_car" as in the paper.
+* :class:`PhotoPanBackground` (``video_source="photo_pans"``): slow pans and zooms over
+  photographs bundled with scikit-image, the offline stand-in for natural video before the clips;
+* :class:`~sb3_dbc.envs.video.VideoBackground` (in :mod:`sb3_dbc.envs.video`): video files, the
+  real clips bundled offline (the default of "video") or the user's, e.g. Kinetics "driving_car"
+  as in the paper.
 
 :class:`StaticBackground` holds any source still: the first frame of each episode for the whole episode (the
 Distracting Control Suite's static backgrounds; ``make_dmc_env(background_dynamic=False)``).
@@ -233,11 +234,11 @@ def load_photo(name: str) -> np.ndarray:
 
     :param name: a function name of :mod:`skimage.data`, e.g. "astronaut".
     """
-    import skimage.data  # imported lazily: only the offline video default needs it
+    import skimage.data  # imported lazily: only the photo pans need it
 
     loader = getattr(skimage.data, name, None)
     if loader is None or not callable(loader):
-        raise ValueError(f"Unknown photo {name!r}: not in skimage.data; the offline default uses {', '.join(DEFAULT_PHOTOS)}.")
+        raise ValueError(f"Unknown photo {name!r}: not in skimage.data; the photo pans default to {', '.join(DEFAULT_PHOTOS)}")
     try:
         image = np.asarray(loader())
     except Exception as error:  # e.g. images that need an optional download (pooch)
@@ -254,12 +255,13 @@ def load_photo(name: str) -> np.ndarray:
 class PhotoPanBackground(BackgroundSource):
     """Offline natural-looking "video": slow pans and zooms over photographs.
 
-    Used by ``distractor="video"`` when no ``video_dir`` is given (Kinetics cannot be downloaded
-    offline). The stream is a sequence of shots; each shot picks a random photograph and a
-    random straight camera path between two views (view centre anywhere in the photograph,
-    zoom in ``zoom_range``: 1 shows a square of the photograph's short side) and moves along
-    it with smooth easing over a random number of steps in ``shot_steps``; then it cuts to the
-    next shot. Each episode starts a new shot. Everything is drawn from the episode's generator.
+    Used by ``distractor="video", video_source="photo_pans"`` (the offline default before the
+    bundled clips, :data:`~sb3_dbc.envs.video.BUNDLED_CLIPS`). The stream is a sequence of shots;
+    each shot picks a random photograph and a random straight camera path between two views (view
+    centre anywhere in the photograph, zoom in ``zoom_range``: 1 shows a square of the
+    photograph's short side) and moves along it with smooth easing over a random number of steps
+    in ``shot_steps``; then it cuts to the next shot. Each episode starts a new shot. Everything is
+    drawn from the episode's generator.
 
     :param height: frame height in pixels.
     :param width: frame width in pixels.
@@ -270,7 +272,7 @@ class PhotoPanBackground(BackgroundSource):
     :param zoom_range: (min, max) zoom factor, >= 1.
     """
 
-    #: Keys accepted in ``distractor_kwargs`` for the offline video default.
+    #: Keys accepted in ``distractor_kwargs`` for ``video_source="photo_pans"``.
     KWARGS = ("photos", "shot_steps", "zoom_range")
 
     def __init__(

@@ -226,9 +226,10 @@ def make_dmc_env(
         (positions, velocities and any task features), not only joint readings.
     :param distractor_options: the other fields of :class:`~sb3_dbc.envs.distractor_registry.DistractorSpec`, with
         its defaults and meanings: ``video_dir`` / ``video_files`` (your videos, e.g. Kinetics "driving_car" as in
-        the paper; neither: the offline photo pans), ``grayscale_background``, ``distractor_kwargs`` (the options of
-        the kind's background class), ``video_max_frames``, ``video_cache_mb``, ``video_count`` (the
-        ``difficulty`` presets set 4 for "easy", 8 for "medium").
+        the paper; neither: ``video_source``, the real clips bundled offline or the photo pans),
+        ``grayscale_background``, ``distractor_kwargs`` (the options of the kind's background class),
+        ``video_max_frames``, ``video_cache_mb``, ``video_count`` (the ``difficulty`` presets set 4 for "easy", 8
+        for "medium").
     :return: the wrapped environment. With colour or camera on, ``info["distraction"]`` holds the current
         values of each axis after every reset and step: ``"color"`` (``material_offsets``, ``geom_offsets``, ...)
         and ``"camera"`` (``vertical``, ``horizontal``, ``roll``, ``zoom``). ``env.spec`` is what ``gym.make``
