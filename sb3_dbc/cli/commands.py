@@ -282,7 +282,8 @@ def _check_algo_and_env(known: argparse.Namespace, argv: list[str]) -> str:
 #: ``sb3-dbc train``'s own flags, printed before rl_zoo3's help.
 CHECKPOINT_HELP = f"""{PROG} train adds to rl_zoo3's flags:
   --checkpoint-freq N   write a resumable checkpoint (model with optimizers, replay buffer, random states,
-                        VecNormalize statistics) every N agent steps into <run folder>/checkpoints/step_<step>
+                        VecNormalize statistics) every N agent steps into <run folder>/checkpoints/step_<step>,
+                        and one at the last step of a run that reaches its n_timesteps
   --keep-checkpoints K  keep the K newest complete checkpoints (default 2; 0 keeps all)
   --resume RUN_FOLDER   continue a killed run from its newest complete checkpoint to its n_timesteps, in the same
                         folder (flags given with it are added after the original command's, e.g. --device cuda);
@@ -340,7 +341,7 @@ def _resumable_manager(argv: list[str], base: type) -> type:
         callback = manifest["extra"].get("callback", {})
         given = _without_checkpoint_flags(argv)
         n_timesteps = _peek(given, (("-n", "--n-timesteps"), {"dest": "n_timesteps", "default": None})).n_timesteps
-        if n_timesteps is not None and n_timesteps != str(manifest["total_timesteps"]):
+        if n_timesteps is not None and n_timesteps.strip() != str(manifest["total_timesteps"]):
             raise CLIError(
                 f"--resume {known.resume} -n {n_timesteps}: a resumed run continues to the n_timesteps it was started "
                 f"with ({manifest['total_timesteps']}); -n cannot change it (train a new run for another total)"
