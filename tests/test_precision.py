@@ -2,6 +2,8 @@
 its errors, float32 losses, and bf16 training: finite float32 weights, gradients and optimizer
 states, unchanged gradient routing, save/load across precisions."""
 
+import re
+
 import numpy as np
 import pytest
 import torch as th
@@ -201,3 +203,56 @@ def test_parity_benchmark_names_a_bad_method_or_scale():
         parity.track_losses(4, 0, 32, 2, scale="paper")
     with pytest.raises(ValueError, match="threads"):
         parity.track_losses(4, 0, 32, 2, threads=0)
+
+
+@pytest.fixture
+def fresh_announcements(monkeypatch):
+    """Forget which devices precision='auto' has announced in this process."""
+    monkeypatch.setattr(precision, "_ANNOUNCED", set())
+
+
+def fake_cuda_gpu(monkeypatch, name: str, capability: tuple[int, int]) -> None:
+    """Pretend CUDA device 0 is ``name`` of compute ``capability``; torch.cuda.is_bf16_supported() says True, as it
+    does for a GPU that only emulates bfloat16."""
+    monkeypatch.setattr(th.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(th.cuda, "current_device", lambda: 0)
+    monkeypatch.setattr(th.cuda, "get_device_capability", lambda index=None: capability)
+    monkeypatch.setattr(th.cuda, "get_device_name", lambda index=None: name)
+    monkeypatch.setattr(th.cuda, "is_bf16_supported", lambda including_emulation=True: True)
+    monkeypatch.setattr(th.version, "hip", None)
+
+
+def test_auto_picks_bf16_on_a_cuda_gpu_with_native_bfloat16_and_says_so_once(monkeypatch, capsys, fresh_announcements):
+    fake_cuda_gpu(monkeypatch, "NVIDIA H100 80GB HBM3", (9, 0))
+    assert bf16_supported("cuda") and bf16_supported("cuda:0")
+    assert precision.resolve_precision("auto", "cuda") == "bf16" and uses_bf16("auto", th.device("cuda"))
+    assert capsys.readouterr().out == (
+        "precision='auto' on cuda:0 (NVIDIA H100 80GB HBM3, compute capability 9.0): bf16 mixed precision\n"
+    )
+    uses_bf16("auto", "cuda:0")  # the same device: said once per process
+    assert precision.resolve_precision("float32", "cuda") == "float32" and uses_bf16("bf16", "cuda")
+    assert capsys.readouterr().out == ""
+
+
+def test_auto_keeps_float32_on_a_gpu_that_only_emulates_bfloat16(monkeypatch, capsys, fresh_announcements):
+    # A T4 (compute capability 7.5): torch.cuda.is_bf16_supported() is True (emulation), slower than float32.
+    fake_cuda_gpu(monkeypatch, "Tesla T4", (7, 5))
+    assert not bf16_supported("cuda")
+    assert precision.resolve_precision("auto", "cuda") == "float32"
+    t4 = "cuda:0 (Tesla T4, compute capability 7.5)"
+    assert capsys.readouterr().out == f"precision='auto' on {t4}: float32 (no native bfloat16)\n"
+    with pytest.raises(ValueError, match=re.escape(f"precision='bf16' needs native bfloat16 on {t4}, which it lacks")):
+        check_precision("bf16", "cuda")
+
+
+def test_auto_says_what_it_picks_on_the_cpu(no_native_bf16, monkeypatch, capsys, fresh_announcements):
+    assert precision.resolve_precision("auto", "cpu") == "float32"
+    assert capsys.readouterr().out == "precision='auto' on cpu (no AMX or AVX512-BF16): float32 (no native bfloat16)\n"
+    monkeypatch.setattr(th.cpu, "_is_avx512_bf16_supported", lambda: True, raising=False)
+    assert precision.resolve_precision("auto", "cpu") == "bf16"
+    assert capsys.readouterr().out == "precision='auto' on cpu (AVX512-BF16): bf16 mixed precision\n"
+    # A model built with "auto" says it at construction, before any training.
+    monkeypatch.setattr(precision, "_ANNOUNCED", set())
+    monkeypatch.setattr(th.cpu, "_is_avx512_bf16_supported", lambda: False, raising=False)
+    DBCSAC("CnnPolicy", image_env(), **tiny(precision="auto"))
+    assert "precision='auto' on cpu (no AMX or AVX512-BF16): float32" in capsys.readouterr().out
