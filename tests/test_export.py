@@ -4,6 +4,7 @@ commands."""
 
 import base64
 import copy
+import datetime
 import hashlib
 import inspect
 import io
@@ -296,10 +297,11 @@ def test_config_is_plain_json_and_the_card_says_what_was_trained(tmp_path):
     )
     card = (folder / "README.md").read_text()
     for expected in (
-        f"# DBCSAC on {env_id}",
+        f"# **DBCSAC** Agent playing **{env_id}**",
         '| distractor | `{"distractor": "ideal_gas"}` |',
         "| trained for | 12 agent steps (96 env steps at action repeat 8), 4 gradient updates",
-        "| evaluation return | 12.5 +- 2 (std) over 4 episodes |",
+        "| evaluation return | 12.5 +- 2 (std) over 4 episodes, as reported when exported (not evaluated at export) |",
+        "**Not evaluated**: this folder was exported without `evaluate=N` (`--n-eval-episodes N`), so it holds no",
         "| invariance score | 0.3 (lower: more invariant), {'axis': 'background', 'n_states': 64} |",
         'policy = sb3_dbc.load_policy("out")',
         'sb3_dbc.DBCSAC.from_exported("out", env)',
@@ -868,3 +870,256 @@ def test_every_distractor_argument_of_make_dmc_env_is_on_the_model_card():
     )
     assert "video_cache_mb" not in export.DISTRACTOR_SETTINGS  # a memory budget, not a setting of the scene
     assert len(set(export.DISTRACTOR_SETTINGS)) == len(export.DISTRACTOR_SETTINGS)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# Evaluation at export, the replay, and the Hugging Face Hub's card metadata
+# ----------------------------------------------------------------------------------------------------------------
+
+RENDERED_ENV_ID = "sb3_dbc_tests/RenderedTiny-v0"
+#: The keys of huggingface_sb3's results.json.
+RESULTS_KEYS = ["mean_reward", "std_reward", "is_deterministic", "n_eval_episodes", "eval_datetime"]
+
+
+class RenderedTinyEnv(TinyImageEnv):
+    """TinyImageEnv that renders (``render_mode="rgb_array"``) the first three channels of its last observation, at
+    10 frames per second; rendering draws no random numbers, so a rendered episode is the same as an unrendered one."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, render_mode=None, **kwargs):
+        super().__init__(**kwargs)
+        self.render_mode = render_mode
+        self.last = None
+
+    def _obs(self):
+        self.last = super()._obs()
+        return self.last
+
+    def render(self):
+        return np.ascontiguousarray(self.last[:3].transpose(1, 2, 0)) if self.render_mode == "rgb_array" else None
+
+
+if RENDERED_ENV_ID not in gym.registry:
+    gym.register(RENDERED_ENV_ID, entry_point=RenderedTinyEnv, kwargs={"size": 24})
+
+
+@pytest.fixture(scope="module")
+def evaluated(tmp_path_factory):
+    """A tiny DBCSAC trained on a gym.make'd env that renders, exported with evaluate=3 and video=True."""
+    model = DBCSAC("CnnPolicy", gym.make(RENDERED_ENV_ID), **small()).learn(12)
+    folder = tmp_path_factory.mktemp("evaluated") / "dbc-rendered"
+    return model, export_policy(model, folder, evaluate=3, video=True, invariance=0.25)
+
+
+def test_evaluate_writes_results_json_as_huggingface_sb3_does(evaluated):
+    _, folder = evaluated
+    files = ["README.md", "config.json", "manifest.json", "model.safetensors", "replay.mp4", "results.json"]
+    assert sorted(path.name for path in folder.iterdir()) == files
+    assert set(_manifest_files(folder)) == set(files) - {"manifest.json"}  # both new files are hashed
+    results = json.loads((folder / "results.json").read_text())
+    assert list(results) == RESULTS_KEYS
+    assert results["is_deterministic"] is True and results["n_eval_episodes"] == 3
+    datetime.datetime.fromisoformat(results["eval_datetime"])
+    evaluation = read_config(folder)["evaluation"]
+    assert evaluation["env_id"] == RENDERED_ENV_ID and evaluation["seed"] == 0 and evaluation["lengths"] == [25] * 3
+    assert evaluation["invariance"] == {"score": 0.25} and evaluation["eval_datetime"] == results["eval_datetime"]
+    # The same evaluation that `sb3-dbc enjoy --exported` runs on the loaded folder, seed 0.
+    again = evaluate_exported(folder, n_episodes=3, seed=0)
+    assert again["returns"] == evaluation["returns"]
+    assert results["mean_reward"] == again["mean_return"] == evaluation["mean_return"]
+    assert results["std_reward"] == again["std_return"] > 0
+
+
+def test_the_card_metadata_is_the_hubs_sb3_form_and_parses_with_huggingface_hub(evaluated):
+    repocard = pytest.importorskip("huggingface_hub.repocard")
+    from huggingface_hub import ModelCard
+
+    _, folder = evaluated
+    results = json.loads((folder / "results.json").read_text())
+    value = f"{results['mean_reward']:.2f} +/- {results['std_reward']:.2f}"
+    tags = [RENDERED_ENV_ID, "deep-reinforcement-learning", "reinforcement-learning", "stable-baselines3"]
+    expected = {
+        "library_name": "stable-baselines3",
+        "tags": [*tags, "sb3-dbc", "dbcsac", "distractor-none"],
+        # The model-index as huggingface_hub's own helper (the one huggingface_sb3 calls) writes it.
+        **repocard.metadata_eval_result(
+            model_pretty_name="DBCSAC",
+            task_pretty_name="reinforcement-learning",
+            task_id="reinforcement-learning",
+            metrics_pretty_name="mean_reward",
+            metrics_id="mean_reward",
+            metrics_value=value,
+            dataset_pretty_name=RENDERED_ENV_ID,
+            dataset_id=RENDERED_ENV_ID,
+        ),
+    }
+    assert repocard.metadata_load(folder / "README.md") == expected
+    card = ModelCard.load(folder / "README.md")
+    (result,) = card.data.eval_results
+    assert (result.task_type, result.dataset_type, result.dataset_name) == ("reinforcement-learning", *[RENDERED_ENV_ID] * 2)
+    assert (result.metric_type, result.metric_value, result.verified) == ("mean_reward", value, False)
+    assert card.data.library_name == "stable-baselines3" and card.data.tags == expected["tags"]
+    assert card.text.lstrip().startswith(f"# **DBCSAC** Agent playing **{RENDERED_ENV_ID}**\n")
+    assert f"| evaluation return | {value} (std) over 3 deterministic episodes of `{RENDERED_ENV_ID}` (seed 0)" in card.text
+    assert "- `results.json`: the evaluation measured at export" in card.text
+
+
+def test_without_evaluate_the_card_says_not_evaluated_and_has_no_model_index(exported, tmp_path):
+    repocard = pytest.importorskip("huggingface_hub.repocard")
+    model, reported, _ = exported  # mean_return=1.5 given: reported, not measured
+    plain = export_policy(model, tmp_path / "plain", env_id="sb3_dbc/cartpole-swingup-ideal_gas-v0")
+    for folder in (reported, plain):
+        assert not (folder / "results.json").exists() and not (folder / "replay.mp4").exists()
+        metadata = repocard.metadata_load(folder / "README.md")
+        assert "model-index" not in metadata and metadata["library_name"] == "stable-baselines3"
+        assert "**Not evaluated**: this folder was exported without `evaluate=N`" in (folder / "README.md").read_text()
+    assert repocard.metadata_load(plain / "README.md")["tags"] == [
+        "sb3_dbc/cartpole-swingup-ideal_gas-v0",
+        "deep-reinforcement-learning",
+        "reinforcement-learning",
+        "stable-baselines3",
+        "sb3-dbc",
+        "dbcsac",
+        "distractor-ideal_gas",
+    ]
+    card = (plain / "README.md").read_text()
+    assert "| evaluation return | not evaluated (export with `evaluate=N` / `--n-eval-episodes N` to measure it) |" in card
+    assert "# **DBCSAC** Agent playing **sb3_dbc/cartpole-swingup-ideal_gas-v0**" in card
+    assert "# **DBCSAC** Agent\n" in (reported / "README.md").read_text()  # no env id recorded: no "playing"
+    assert "reported when exported (not evaluated at export)" in (reported / "README.md").read_text()
+
+
+def test_the_replay_is_the_evaluations_first_deterministic_episode(evaluated):
+    import imageio.v3 as iio
+
+    model, folder = evaluated
+    evaluation = read_config(folder)["evaluation"]
+    replay = evaluation["replay"]
+    assert replay == {
+        "file": "replay.mp4",
+        "frames": 25,  # the reset frame and one after each step but the last (the auto-reset's)
+        "fps": 10.0,
+        "length": 25,
+        "ended": True,
+        "return": pytest.approx(evaluation["returns"][0], abs=1e-4),  # float32 rewards summed
+        "env_id": RENDERED_ENV_ID,
+        "seed": 0,
+    }
+    meta = iio.immeta(folder / "replay.mp4", plugin="pyav")
+    assert meta["codec"] == "h264" and meta["video_format"] == "yuv420p" and meta["fps"] == 10.0
+    frames = iio.imread(folder / "replay.mp4", plugin="pyav")
+    assert frames.shape == (25, 24, 24, 3)
+    # The first frame is the seeded reset's render (H.264 is lossy: compare loosely).
+    env = gym.make(RENDERED_ENV_ID, render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render().astype(float)
+    assert np.corrcoef(frames[0].astype(float).ravel(), first.ravel())[0, 1] > 0.9
+    assert np.abs(frames[0].astype(float) - first).mean() < 12
+
+
+@pytest.mark.parametrize("name", ["results.json", "replay.mp4"])
+def test_a_changed_results_or_replay_is_refused(evaluated, name, tmp_path):
+    _, folder = evaluated
+    changed = shutil.copytree(folder, tmp_path / "copy")
+    content = bytearray((changed / name).read_bytes())
+    content[len(content) // 2] ^= 0x01
+    (changed / name).write_bytes(bytes(content))
+    _refused(changed, rf"copy/{re.escape(name)} does not match its sha256 in manifest.json", tmp_path)
+
+
+def test_an_odd_frame_size_is_padded_for_h264(tmp_path):
+    import imageio.v3 as iio
+
+    model = EncoderSAC("CnnPolicy", gym.make(RENDERED_ENV_ID, size=25), **small())
+    folder = export_policy(model, tmp_path / "odd", video=True)
+    assert not (folder / "results.json").exists() and "eval_datetime" not in read_config(folder)["evaluation"]
+    assert iio.imread(folder / "replay.mp4", plugin="pyav").shape == (25, 26, 26, 3)
+
+
+def test_evaluate_and_video_refuse_bad_input_and_write_nothing(exported, evaluated, tmp_path):
+    model, _, _ = exported  # its env (TinyImageEnv) records no id
+    rendered_model, _ = evaluated
+    with pytest.raises(ValueError, match="evaluate=N measures one at export: give one or the other"):
+        export_policy(rendered_model, tmp_path / "a", evaluate=2, mean_return=1.0)
+    with pytest.raises(ValueError, match="eval_env and eval_env_kwargs are the env of evaluate=N / video=True"):
+        export_policy(rendered_model, tmp_path / "a", eval_env=RENDERED_ENV_ID)
+    with pytest.raises(ValueError, match="evaluate must be an integer >= 1, got 0"):
+        export_policy(rendered_model, tmp_path / "a", evaluate=0)
+    with pytest.raises(ArgumentTypeError, match="video must be True or False, got 'yes'"):
+        export_policy(rendered_model, tmp_path / "a", video="yes")
+    with pytest.raises(ExportError, match="the model's env records no Gymnasium id to make it from: pass eval_env="):
+        export_policy(model, tmp_path / "a", evaluate=1)
+    with pytest.raises(ExportError, match=r"the env to evaluate on has no Gymnasium id \(its spec is None\)"):
+        export_policy(model, tmp_path / "a", evaluate=1, eval_env=TinyImageEnv(size=24))
+    with pytest.raises(ExportError, match=r"the env gives observations Box\(0, 255, \(9, 32, 32\), uint8\)"):
+        export_policy(rendered_model, tmp_path / "a", evaluate=1, eval_env_kwargs={"size": 32})
+    with (
+        pytest.warns(UserWarning, match="no `render_mode` was passed"),
+        pytest.raises(
+            ExportError, match=r"video=True: the env's render\(\) returned None: give an env made with render_mode='rgb_array'"
+        ),
+    ):
+        export_policy(rendered_model, tmp_path / "a", video=True, eval_env=gym.make(RENDERED_ENV_ID))
+    assert not list(tmp_path.iterdir())
+    # An env of the same spaces, by id: evaluated there, and named in results.json's model-index.
+    folder = export_policy(model, tmp_path / "b", evaluate=1, eval_env=RENDERED_ENV_ID)
+    assert read_config(folder)["evaluation"]["env_id"] == RENDERED_ENV_ID and read_config(folder)["env"]["id"] is None
+
+
+def test_export_command_evaluates_on_the_runs_eval_env_and_records_a_replay(run_folder, tmp_path, capsys):
+    name = TEST_ENV_ID.replace("/", "-")
+    # sb3-dbc train records the evaluation env's kwargs when they differ from the training env's: 5-step episodes.
+    run_config = {"env_kwargs": {"size": 24}, "eval_env_kwargs": {"size": 24, "max_steps": 5}}
+    (run_folder / name / "config.yml").write_text(yaml.safe_dump(run_config))
+    out = tmp_path / "evaluated"
+    assert main(["export", str(run_folder), str(out), "--n-eval-episodes", "2"]) == 0
+    printed = capsys.readouterr().out
+    assert "README.md, config.json, manifest.json, model.safetensors, results.json" in printed
+    evaluation = read_config(out)["evaluation"]
+    assert evaluation["lengths"] == [5, 5] and evaluation["env_id"] == TEST_ENV_ID  # not the run's last (4.0)
+    results = json.loads((out / "results.json").read_text())
+    assert f"mean reward {results['mean_reward']:.2f} +/- {results['std_reward']:.2f}" in printed
+    assert read_config(out)["env"]["kwargs"] == {"size": 24}  # the training env's, as before
+
+    video = tmp_path / "video"
+    argv = ["export", str(run_folder), str(video), "--n-eval-episodes", "1", "--video", "--eval-env", RENDERED_ENV_ID]
+    assert main([*argv, "--eval-seed", "3"]) == 0
+    evaluation = read_config(video)["evaluation"]
+    assert (video / "replay.mp4").is_file() and evaluation["replay"]["env_id"] == RENDERED_ENV_ID
+    assert evaluation["seed"] == 3 and evaluation["lengths"] == [25]  # the id given, with the folder's kwargs
+
+
+@pytest.mark.parametrize(
+    "args, expected",
+    [
+        (["--mean-return", "1", "--n-eval-episodes", "2"], "--mean-return 1.0 gives a return measured elsewhere"),
+        (["--eval-env", RENDERED_ENV_ID], f"--eval-env {RENDERED_ENV_ID} sets the env of --n-eval-episodes N / --video"),
+        (["--eval-seed", "1"], "--eval-seed 1 sets the env of --n-eval-episodes N / --video: give one of them too"),
+        (["--n-eval-episodes", "0"], "--n-eval-episodes must be an integer >= 1, got 0"),
+        (["--video", "--eval-env", "sb3_dbc/no-such-v0"], "environment id 'sb3_dbc/no-such-v0' is not registered"),
+        (["--video"], f"{TEST_ENV_ID} takes no render_mode (gym.make(..., render_mode='rgb_array') refused it)"),
+    ],
+)
+def test_export_command_refuses_bad_evaluation_flags_with_one_line(run_folder, tmp_path, capsys, args, expected):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # SB3's render() warning for an env without render_mode
+        assert main(["export", str(run_folder), str(tmp_path / "out"), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err and err.startswith("sb3-dbc export: error: "), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_make_dmc_env_export_with_a_replay_and_results(tmp_path):
+    pytest.importorskip("huggingface_hub")
+    from huggingface_hub import ModelCard
+
+    kwargs = {"image_size": 32, "render_quality": "fast", "task_kwargs": {"time_limit": 0.1}}  # 5 agent steps
+    env = make_dmc_env("cartpole", "swingup", seed=0, **kwargs)
+    model = EncoderSAC("CnnPolicy", env, **small())
+    folder = export_policy(model, tmp_path / "cartpole", evaluate=2, video=True)
+    evaluation = read_config(folder)["evaluation"]
+    assert evaluation["lengths"] == [5, 5] and evaluation["env_id"] == "sb3_dbc/cartpole-swingup-v0"
+    assert evaluation["replay"]["frames"] == 5 and evaluation["replay"]["fps"] == env.metadata["render_fps"]
+    (result,) = ModelCard.load(folder / "README.md").data.eval_results
+    assert result.dataset_name == "sb3_dbc/cartpole-swingup-v0"

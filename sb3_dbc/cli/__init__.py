@@ -6,7 +6,9 @@
     sb3-dbc train ... -optimize --n-trials 20 --storage optuna.log --study-name cheetah   # hyperparameter search
     sb3-dbc enjoy --algo dbcsac --env sb3_dbc/cheetah-run-v0 -f logs --no-render [rl_zoo3 enjoy flags]
     sb3-dbc export logs/dbcsac/sb3_dbc-cheetah-run-v0_1 cheetah-dbc   # weights + JSON + model card, to share
+    sb3-dbc export RUN cheetah-dbc --n-eval-episodes 10 --video   # + results.json, model-index, replay.mp4
     sb3-dbc enjoy --exported cheetah-dbc --n-episodes 10   # evaluate an exported folder (no pickle read)
+    sb3-dbc push cheetah-dbc --repo-id ORG/NAME           # to the Hugging Face Hub (then --exported hf://ORG/NAME)
     sb3-dbc plot -f logs --algos dbcsac sac --env sb3_dbc/cheetah-run-v0 --output curves.png --csv final.csv
     sb3-dbc envs                                       # list the registered sb3_dbc/* ids
     sb3-dbc demo --output demo_output                  # what `make demo` runs
@@ -27,7 +29,16 @@ from __future__ import annotations
 import sys
 from collections.abc import Callable, Sequence
 
-from sb3_dbc.cli.commands import PROG, CLIError, enjoy_command, envs_command, export_command, plot_command, train_command
+from sb3_dbc.cli.commands import (
+    PROG,
+    CLIError,
+    enjoy_command,
+    envs_command,
+    export_command,
+    plot_command,
+    push_command,
+    train_command,
+)
 from sb3_dbc.cli.demo import demo_command
 from sb3_dbc.cli.sweep import sweep_command
 
@@ -43,6 +54,7 @@ COMMANDS: dict[str, Callable[[Sequence[str]], int]] = {
     "envs": envs_command,
     "demo": demo_command,
     "export": export_command,
+    "push": push_command,
     "sweep": sweep_command,
 }
 

@@ -35,6 +35,10 @@ FORMAT_VERSION = 1
 CONFIG_FILE = "config.json"
 WEIGHTS_FILE = "model.safetensors"
 CARD_FILE = "README.md"
+#: What ``export_policy(..., evaluate=N)`` measured (the keys of huggingface_sb3's ``results.json``).
+RESULTS_FILE = "results.json"
+#: One deterministic episode, recorded by ``export_policy(..., video=True)``.
+REPLAY_FILE = "replay.mp4"
 #: The list of every other file of the folder with its size and sha256 (see :func:`check_manifest`).
 MANIFEST_FILE = "manifest.json"
 MANIFEST_FORMAT = "sb3-dbc-exported-manifest"
@@ -344,6 +348,15 @@ def _manifest_entries(folder: Path) -> list[dict[str, Any]]:
     return entries
 
 
+def manifest_files(folder: str | os.PathLike) -> list[str]:
+    """The files ``folder``'s manifest lists (paths relative to the folder, with ``/``), after checking the
+    manifest's form and its own sha256 (not the files: :func:`check_manifest` does).
+
+    :raises ExportError: no manifest, or a damaged one
+    """
+    return [entry["file"] for entry in _manifest_entries(Path(folder))]
+
+
 def check_manifest(folder: str | os.PathLike) -> None:
     """Check every file ``manifest.json`` lists (``config.json``, ``model.safetensors``, the ``README.md`` card...)
     against its size and sha256 there, and the manifest against its own sha256: :func:`read_config` runs this first,
@@ -381,11 +394,14 @@ def read_config(folder: str | os.PathLike) -> dict[str, Any]:
     """``config.json`` of an exported folder, after checking every file against the manifest
     (:func:`check_manifest`), then its format and the entries every reader needs.
 
-    :param folder: the folder :func:`~sb3_dbc.sharing.export_policy` wrote
+    :param folder: the folder :func:`~sb3_dbc.sharing.export_policy` wrote, or its ``hf://ORG/NAME`` address on the
+        Hugging Face Hub (downloaded first: :func:`~sb3_dbc.sharing.hub.download`)
     :raises ExportError: no such folder or file, a file changed since export, not JSON, another format or version, or
         an entry missing
     """
-    path = Path(folder)
+    from sb3_dbc.sharing.hub import local_folder  # noqa: PLC0415  (hub reads configs: imports run one way)
+
+    path = local_folder(folder)
     if not path.is_dir():
         raise ExportError(f"{os.fspath(folder)!r} is not a folder written by sb3_dbc.export_policy (no such folder)")
     file = path / CONFIG_FILE

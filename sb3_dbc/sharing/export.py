@@ -3,8 +3,10 @@ folder or a model zip, what ``sb3-dbc export`` calls).
 
 The folder holds ``model.safetensors`` (the policy's tensors: encoder, actor, critics and target critics, and the
 objective's networks unless left out), ``config.json`` (everything needed to rebuild them, as plain JSON: see
-:mod:`sb3_dbc.sharing.config`), ``README.md`` (a model card) and ``manifest.json`` (the size and sha256 of each of
-the others). Nothing in it is a pickle.
+:mod:`sb3_dbc.sharing.config`), ``README.md`` (a model card, with the Hugging Face Hub's metadata block for
+Stable-Baselines3 agents), with ``evaluate=N`` a ``results.json``, with ``video=True`` a ``replay.mp4`` (see
+:mod:`sb3_dbc.sharing.results`), and ``manifest.json`` (the size and sha256 of each of the others). Nothing in it is
+a pickle.
 """
 
 from __future__ import annotations
@@ -25,8 +27,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch as th
+import yaml
 from safetensors.torch import save as safetensors_bytes
 from stable_baselines3.common.running_mean_std import RunningMeanStd
+from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_dbc.baselines import BASELINES
@@ -42,6 +46,8 @@ from sb3_dbc.sharing.config import (
     FORMAT,
     FORMAT_VERSION,
     MANIFEST_FILE,
+    REPLAY_FILE,
+    RESULTS_FILE,
     WEIGHTS_FILE,
     ExportError,
     allowed_classes,
@@ -51,6 +57,7 @@ from sb3_dbc.sharing.config import (
     value_to_json,
 )
 from sb3_dbc.sharing.inspection import UnusualImportsError, inspect_zip
+from sb3_dbc.sharing.results import measure
 from sb3_dbc.version import __version__
 
 #: ``make_dmc_env``'s own arguments for the background; the other distractor settings are the fields of the specs
@@ -287,13 +294,20 @@ def _card_rows(config: Mapping[str, Any]) -> list[tuple[str, str]]:
     if isinstance(env["action_repeat"], int):
         steps += f" ({training['num_timesteps'] * env['action_repeat']} env steps at action repeat {env['action_repeat']})"
     steps += f", {training['n_updates']} gradient updates, {training['episodes']} episodes, precision {training['precision']}"
-    returns = "not given"
-    if "mean_return" in evaluation:
+    returns = "not evaluated (export with `evaluate=N` / `--n-eval-episodes N` to measure it)"
+    if _measured(evaluation):
+        returns = (
+            f"{evaluation['mean_return']:.2f} +/- {evaluation['std_return']:.2f} (std) over {evaluation['n_episodes']} "
+            f"deterministic episodes of `{evaluation['env_id']}` (seed {evaluation['seed']}), measured at export on "
+            f"{evaluation['eval_datetime']} (`{RESULTS_FILE}`)"
+        )
+    elif "mean_return" in evaluation:
         returns = f"{evaluation['mean_return']:.6g}"
         if evaluation.get("std_return") is not None:
             returns += f" +- {evaluation['std_return']:.6g} (std)"
         if evaluation.get("n_episodes") is not None:
             returns += f" over {evaluation['n_episodes']} episodes"
+        returns += ", as reported when exported (not evaluated at export)"
     invariance = "not given"
     if "invariance" in evaluation:
         details = {key: value for key, value in evaluation["invariance"].items() if key != "score"}
@@ -340,9 +354,85 @@ class _ClassName(str):
         return str(self)
 
 
+def _measured(evaluation: Mapping[str, Any]) -> bool:
+    """Whether the evaluation was measured by ``export_policy(..., evaluate=N)`` (not given by the exporter)."""
+    return "eval_datetime" in evaluation
+
+
+def _algo_name(method_path: str) -> str:
+    """The ``sb3-dbc train --algo`` name of a method (its class name in lower case for a class of your own)."""
+    names = {f"{cls.__module__}.{cls.__qualname__}": name for name, cls in ALGORITHM_NAMES.items()}
+    return names.get(method_path, method_path.rsplit(".", 1)[1].lower())
+
+
+def _distractor_tag(distractor: Mapping[str, Any]) -> str:
+    """``distractor-<kind>`` (``distractor-none``: the stock scene), or ``distractor-difficulty-<level>`` for a
+    Distracting Control Suite preset."""
+    if distractor.get("difficulty") is not None:
+        return f"distractor-difficulty-{distractor['difficulty']}"
+    return f"distractor-{distractor.get('distractor') or 'none'}"
+
+
+def card_metadata(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The YAML metadata at the top of the model card, in the form huggingface_sb3 and rl_zoo3 give SB3 agents on the
+    Hugging Face Hub: ``library_name``, ``tags`` (the env id, ``deep-reinforcement-learning``,
+    ``reinforcement-learning``, ``stable-baselines3``, then ``sb3-dbc``, the method and the distractor setting), and,
+    only for an evaluation measured at export, a ``model-index`` whose metric ``mean_reward`` reads
+    ``"{mean:.2f} +/- {std:.2f}"``, unverified, on the dataset named by the evaluated env's id.
+
+    :param config: the folder's ``config.json`` content
+    """
+    method_path, env, evaluation = config["algorithm"]["class"], config["env"], config["evaluation"]
+    tags = [env["id"]] if env["id"] else []
+    tags += ["deep-reinforcement-learning", "reinforcement-learning", "stable-baselines3", "sb3-dbc"]
+    tags += [_algo_name(method_path), _distractor_tag(env["distractor"])]
+    metadata: dict[str, Any] = {"library_name": "stable-baselines3", "tags": tags}
+    if _measured(evaluation):
+        metric = {
+            "type": "mean_reward",
+            "value": f"{evaluation['mean_return']:.2f} +/- {evaluation['std_return']:.2f}",
+            "name": "mean_reward",
+            "verified": False,
+        }
+        task = {"type": "reinforcement-learning", "name": "reinforcement-learning"}
+        dataset = {"name": evaluation["env_id"], "type": evaluation["env_id"]}
+        result = {"task": task, "dataset": dataset, "metrics": [metric]}
+        metadata["model-index"] = [{"name": method_path.rsplit(".", 1)[1], "results": [result]}]
+    return metadata
+
+
+def _evaluation_lines(evaluation: Mapping[str, Any]) -> list[str]:
+    if _measured(evaluation):
+        lines = [
+            f"Mean return **{evaluation['mean_return']:.2f} +/- {evaluation['std_return']:.2f}** (std) over "
+            f"{evaluation['n_episodes']} deterministic episodes of `{evaluation['env_id']}`, env seed "
+            f"{evaluation['seed']}, measured by `export_policy(..., evaluate={evaluation['n_episodes']})` when this "
+            f"folder was written ({evaluation['eval_datetime']}); each episode's return is in `{CONFIG_FILE}`, the "
+            f"summary in `{RESULTS_FILE}` and in this card's `model-index` (unverified).",
+        ]
+    else:
+        lines = [
+            "**Not evaluated**: this folder was exported without `evaluate=N` (`--n-eval-episodes N`), so it holds no "
+            f"`{RESULTS_FILE}` and this card no `model-index`."
+        ]
+        if "mean_return" in evaluation:
+            lines[0] += " The evaluation return above is the one the exporter reported, not measured at export."
+    replay = evaluation.get("replay")
+    if replay is not None:
+        of_env = f" of `{replay['env_id']}`" if replay["env_id"] else ""
+        lines += [
+            "",
+            f"`{REPLAY_FILE}`: one deterministic episode{of_env} (env seed {replay['seed']}), {replay['frames']} frames "
+            f"at {replay['fps']:.4g} fps, return "
+            f"{replay['return']:.2f} over {replay['length']} steps"
+            f"{'' if replay['ended'] else ' (cut before the episode ended)'}; the frames the env renders.",
+        ]
+    return lines
+
+
 def model_card(config: Mapping[str, Any], name: str) -> str:
-    """The ``README.md`` of an exported folder: what the agent was trained on, for how long, how well it does (when
-    given), how to load it, and its hyperparameters.
+    """The ``README.md`` of an exported folder: the Hub's metadata block (:func:`card_metadata`), what the agent was
+    trained on, for how long, how well it does (when evaluated), how to load it, and its hyperparameters.
 
     :param config: the folder's ``config.json`` content
     :param name: the folder's name, used in the loading examples
@@ -350,12 +440,19 @@ def model_card(config: Mapping[str, Any], name: str) -> str:
     method = config["algorithm"]["class"].rsplit(".", 1)[1]
     env_id = config["env"]["id"]
     weights = config["weights"]
+    evaluation = config["evaluation"]
     n_params = sum(int(np.prod(entry["shape"])) for entry in weights["tensors"].values())
-    tags = ["reinforcement-learning", "stable-baselines3", "sb3-dbc", method] + ([env_id] if env_id else [])
-    lines = ["---", "library_name: sb3-dbc", "tags:", *[f"- {tag}" for tag in tags], "---", ""]
-    lines += [f"# {method}{f' on {env_id}' if env_id else ''}", ""]
-    lines += ["A policy trained with sb3-dbc, exported with `sb3_dbc.export_policy` as weights and plain JSON.", ""]
+    metadata = yaml.safe_dump(card_metadata(config), sort_keys=False, default_flow_style=False, allow_unicode=True)
+    lines = ["---", metadata.rstrip("\n"), "---", ""]
+    lines += [f"# **{method}** Agent{f' playing **{env_id}**' if env_id else ''}", ""]
+    lines += [
+        f"A **{method}** agent{f' playing **{env_id}**' if env_id else ''}, trained with sb3-dbc (Deep Bisimulation "
+        "for Control and its baselines on Stable-Baselines3) and exported with `sb3_dbc.export_policy` as weights and "
+        "plain JSON: no pickle.",
+        "",
+    ]
     lines += ["| | |", "| --- | --- |", *[f"| {key} | {value} |" for key, value in _card_rows(config)], ""]
+    lines += ["## Evaluation", "", *_evaluation_lines(evaluation), ""]
     lines += [
         "## Files",
         "",
@@ -363,6 +460,8 @@ def model_card(config: Mapping[str, Any], name: str) -> str:
         f"critics{', the objective' if weights['objective_included'] else ''}); sha256 `{weights['sha256']}`",
         f"- `{CONFIG_FILE}`: the classes (by name, from an allow-list), spaces, policy and env kwargs, hyperparameters, "
         "normalisation, evaluation and library versions",
+        *([f"- `{RESULTS_FILE}`: the evaluation measured at export"] if _measured(evaluation) else []),
+        *([f"- `{REPLAY_FILE}`: one deterministic episode"] if "replay" in evaluation else []),
         f"- `{CARD_FILE}`: this card",
         f"- `{MANIFEST_FILE}`: the size and sha256 of each file above; loading refuses a folder whose files differ",
         "",
@@ -383,6 +482,10 @@ def model_card(config: Mapping[str, Any], name: str) -> str:
         "```bash",
         f"sb3-dbc enjoy --exported {name}{'' if env_id else ' --env <the env id>'} --n-episodes 10",
         "```",
+        "",
+        "From the Hugging Face Hub (`pip install 'sb3-dbc[hub]'`), the same with this repo's id: "
+        '`sb3_dbc.load_policy("hf://ORG/NAME")`, `sb3-dbc enjoy --exported hf://ORG/NAME`. There is no model zip '
+        "here for huggingface_sb3's `load_from_hub` (which unpickles one, behind `TRUST_REMOTE_CODE=True`).",
         "",
         "## Hyperparameters",
         "",
@@ -442,12 +545,24 @@ def export_policy(
     n_eval_episodes: int | None = None,
     invariance: float | Mapping[str, Any] | None = None,
     extra_classes: Sequence[type] = (),
+    evaluate: int | None = None,
+    video: bool = False,
+    eval_env: GymEnv | str | None = None,
+    eval_env_kwargs: Mapping[str, Any] | None = None,
+    eval_seed: int | None = 0,
 ) -> Path:
     """Write ``model``'s policy as a folder anyone can load without running code from it (see
     :func:`~sb3_dbc.sharing.load_policy`): ``model.safetensors``, ``config.json``, a ``README.md`` model card and
     ``manifest.json`` (each file's size and sha256: loading refuses a folder changed since export).
 
-    Everything is checked before anything is written; the folder appears whole or not at all.
+    With ``evaluate=N``, the policy is run for ``N`` deterministic episodes on the env the folder records (the env it
+    was trained on: its id with its env kwargs; or ``eval_env``) and ``results.json`` (``mean_reward``,
+    ``std_reward``, ``is_deterministic``, ``n_eval_episodes``, ``eval_datetime``, as huggingface_sb3 writes it) and
+    the card's ``model-index`` give that evaluation; without it the card says the agent was not evaluated. With
+    ``video=True``, one deterministic episode (the evaluation's first, on the same seed) is recorded as
+    ``replay.mp4``. Both files are listed in the manifest like the others.
+
+    Everything is checked, measured and recorded before anything is written; the folder appears whole or not at all.
 
     :param model: a model of an sb3-dbc method (:class:`~sb3_dbc.ObjectiveSAC`, :class:`~sb3_dbc.DBCSAC`, a baseline)
     :param folder: a new (or empty) folder
@@ -461,16 +576,28 @@ def export_policy(
         settings on the card are the id's registered ones overridden by these
     :param vec_normalize: the observation / reward normalisation it was trained with (``None``: the model's own
         ``VecNormalize`` wrapper, if any); its statistics go into ``config.json``
-    :param mean_return: its mean evaluation return, for the card (``None``: not given)
+    :param mean_return: its mean evaluation return measured elsewhere, for the card, which says it was reported, not
+        evaluated at export (``None``: not given); not with ``evaluate``
     :param std_return: the standard deviation of those returns (with ``mean_return``)
     :param n_eval_episodes: the number of evaluation episodes (with ``mean_return``)
     :param invariance: its invariance score, a number or the dict :func:`sb3_dbc.invariance_score` returns
     :param extra_classes: classes of your own the policy uses (an objective, an encoder), allowed by name in the
         config; pass the same to ``load_policy``
+    :param evaluate: evaluate the policy for this many deterministic episodes and write ``results.json`` and the
+        card's ``model-index`` (``None``: not evaluated)
+    :param video: record one deterministic episode as ``replay.mp4`` (the env's ``render()`` frames)
+    :param eval_env: the env to evaluate and record on: ``None``, the folder's env id with its env kwargs (made with
+        ``render_mode="rgb_array"`` for the video); an id, that id with the folder's env kwargs (a distractor variant,
+        at the trained image size); or an env (a VecEnv or a Gymnasium env; with ``video``, made with
+        ``render_mode="rgb_array"``), which is not closed
+    :param eval_env_kwargs: keyword arguments over the folder's env kwargs, for the env made from an id
+    :param eval_seed: seeds the env before the evaluation and again before the replay (``None``: unseeded); the
+        evaluation is then the one ``evaluate_exported(folder, n_episodes=evaluate, seed=eval_seed)`` gives
     :return: the folder
     :raises ArgumentTypeError: ``model`` is not an sb3-dbc method's model, or an argument of the wrong type
     :raises ExportError: the folder exists and is not empty, a policy argument that plain JSON cannot hold or a class
-        outside the allow-list, or float64 weights
+        outside the allow-list, float64 weights, or (``evaluate`` / ``video``) no env to run on, an env of other
+        spaces, one that does not render, or an env with no id to name in ``results.json``
     """
     if not isinstance(model, ObjectiveSAC):
         raise ArgumentTypeError(
@@ -478,6 +605,18 @@ def export_policy(
             f"{type(model).__name__}"
         )
     include_objective = check_bool("include_objective", include_objective)
+    video = check_bool("video", video)
+    if evaluate is not None:
+        evaluate = check_int("evaluate", evaluate, 1)
+        if mean_return is not None or std_return is not None or n_eval_episodes is not None:
+            raise ValueError(
+                "mean_return, std_return and n_eval_episodes give a return measured elsewhere, evaluate=N measures one "
+                "at export: give one or the other"
+            )
+    if evaluate is None and not video and (eval_env is not None or eval_env_kwargs is not None):
+        raise ValueError("eval_env and eval_env_kwargs are the env of evaluate=N / video=True: give one of those too")
+    if eval_env_kwargs is not None and not isinstance(eval_env_kwargs, Mapping):
+        raise ArgumentTypeError(f"eval_env_kwargs must be a dict or None, got {eval_env_kwargs!r}")
     target = _check_target(folder)
     classes = allowed_classes(extra_classes)
     policy = model.policy
@@ -520,9 +659,13 @@ def export_policy(
         "evaluation": _evaluation(mean_return, std_return, n_eval_episodes, invariance),
         "versions": _versions(),
     }
+    measured: dict[str, bytes] = {}
+    if evaluate is not None or video:
+        entries, measured = measure(policy, config, evaluate, video, eval_env, eval_env_kwargs, eval_seed)
+        config["evaluation"] = value_to_json({**entries, **config["evaluation"]}, "evaluation", {})
     config_bytes = (json.dumps(config, indent=1, allow_nan=False) + "\n").encode()
     card = model_card(config, target.name).encode()
-    _write_folder(target, {WEIGHTS_FILE: weights, CONFIG_FILE: config_bytes, CARD_FILE: card})
+    _write_folder(target, {WEIGHTS_FILE: weights, CONFIG_FILE: config_bytes, CARD_FILE: card, **measured})
     return target
 
 
@@ -595,7 +738,9 @@ def export_run(
 
     From a run folder: the final model (``<env name>.zip``; ``load_best``: ``best_model.zip``), the env id and
     env kwargs of its ``args.yml`` / ``config.yml``, its ``vecnormalize.pkl`` if any, and the last evaluation of
-    its ``evaluations.npz`` as the card's evaluation return (unless given).
+    its ``evaluations.npz`` as the card's reported evaluation return (unless given, or ``evaluate=N`` measures one).
+    ``evaluate`` and ``video`` run on the run's eval env: its id with the ``eval_env_kwargs`` its ``config.yml`` /
+    ``args.yml`` record (``sb3-dbc train`` writes them when the evaluation env differs), else its env kwargs.
 
     :param source: a run folder or a ``.zip`` saved by an sb3-dbc method
     :param folder: the new folder (see :func:`export_policy`)
@@ -606,7 +751,8 @@ def export_run(
     :param vec_normalize_path: a ``vecnormalize.pkl`` to read the normalisation from (overrides the run's)
     :param trust: load the zip and ``.pkl`` even if their pickles name unusual imports (a lambda schedule of your
         own, for one): only for your own files
-    :param export_kwargs: more :func:`export_policy` arguments (``include_objective``, ``mean_return``, ``invariance``...)
+    :param export_kwargs: more :func:`export_policy` arguments (``include_objective``, ``evaluate``, ``video``,
+        ``eval_env``, ``mean_return``, ``invariance``...)
     :return: the folder
     :raises UnusualImportsError: (an ExportError) the zip or ``.pkl`` names unusual imports, and ``trust`` is False
     :raises ExportError: not a run folder or model zip, no model in it, or what :func:`export_policy` refuses
@@ -624,8 +770,14 @@ def export_run(
         run_env_kwargs = run_config.get("env_kwargs") or args.get("env_kwargs") or {}
         vec_path = params / "vecnormalize.pkl" if (params / "vecnormalize.pkl").is_file() else None
         evaluation = _last_evaluation(source_path)
-        if evaluation is not None and export_kwargs.get("mean_return") is None:
+        measuring = export_kwargs.get("evaluate") is not None  # measured at export: the run's last one is not reported
+        if evaluation is not None and export_kwargs.get("mean_return") is None and not measuring:
             export_kwargs.update(mean_return=evaluation[0], std_return=evaluation[1], n_eval_episodes=evaluation[2])
+        # The run's eval env: sb3-dbc train records its env kwargs (over the training env's) when they differ.
+        run_eval_kwargs = run_config.get("eval_env_kwargs") or args.get("eval_env_kwargs")
+        given = export_kwargs.get("eval_env") is not None or export_kwargs.get("eval_env_kwargs") is not None
+        if run_eval_kwargs and not given and (measuring or export_kwargs.get("video")):
+            export_kwargs["eval_env_kwargs"] = run_eval_kwargs
     elif source_path.is_file():
         zip_path = source_path
     else:

@@ -46,6 +46,7 @@ from sb3_dbc.sharing.config import (
     unique_state,
     value_from_json,
 )
+from sb3_dbc.sharing.hub import local_folder
 
 #: An sb3-dbc method (ObjectiveSAC or a subclass); named by its SAC base: the methods import this module.
 SelfMethod = TypeVar("SelfMethod", bound=SAC)
@@ -57,8 +58,8 @@ class _Exported:
     """An exported folder after every check that needs no policy: its config, allowed classes and tensors."""
 
     def __init__(self, folder: str | os.PathLike, extra_classes: Iterable[type]) -> None:
-        self.folder = Path(folder)
-        self.config = read_config(folder)
+        self.folder = local_folder(folder)  # an hf:// address: downloaded once, then read as a local folder
+        self.config = read_config(self.folder)
         self.classes = allowed_classes(extra_classes)
         self.policy_class = config_class(self.config, "policy", self.classes, DBCPolicy, "an sb3-dbc policy")
         self.algorithm_class = config_class(self.config, "algorithm", self.classes, SAC, "an sb3-dbc method")
@@ -151,7 +152,9 @@ def load_policy(folder: str | os.PathLike, device: th.device | str = "auto", ext
     The policy reads observations as the env returns them; if the folder records a ``VecNormalize`` normalisation,
     wrap the env with :func:`exported_vec_normalize` first, as the model was.
 
-    :param folder: a folder written by :func:`~sb3_dbc.sharing.export_policy`
+    :param folder: a folder written by :func:`~sb3_dbc.sharing.export_policy`, or its ``hf://ORG/NAME`` address on
+        the Hugging Face Hub (``sb3-dbc push``; downloaded with ``huggingface_hub.snapshot_download``, then checked
+        and loaded the same way: needs the ``hub`` extra)
     :param device: ``"cpu"``, ``"cuda"``, ``"auto"``
     :param extra_classes: classes of your own the folder names (an objective, an encoder); only these and the
         allow-list of :func:`~sb3_dbc.sharing.config.allowed_classes` are accepted
@@ -201,7 +204,7 @@ def model_from_exported(
     the initial update burst, if it was done, is not done again.
 
     :param cls: the method (the folder's own class, or a subclass of it training the same objective)
-    :param folder: a folder written by :func:`~sb3_dbc.sharing.export_policy`
+    :param folder: a folder written by :func:`~sb3_dbc.sharing.export_policy`, or its ``hf://ORG/NAME`` address
     :param env: the environment to train on (with the same observation and action spaces)
     :param replay_buffer: transitions to start from (its spaces must be the model's), or ``None`` (empty)
     :param extra_classes: classes of your own the folder names
@@ -309,7 +312,9 @@ def exported_vec_normalize(
     return wrapper
 
 
-def _make_env(config: Mapping[str, Any], env_id: str | None, env_kwargs: Mapping[str, Any] | None) -> gym.Env:
+def _make_env(
+    config: Mapping[str, Any], env_id: str | None, env_kwargs: Mapping[str, Any] | None, render_mode: str | None = None
+) -> gym.Env:
     if env_id is None:
         env_id = config.get("env", {}).get("id")
         if env_id is None:
@@ -324,7 +329,57 @@ def _make_env(config: Mapping[str, Any], env_id: str | None, env_kwargs: Mapping
     recorded = value_from_json(config.get("env", {}).get("kwargs") or {}, "env['kwargs']", {})
     if not isinstance(recorded, dict):
         raise ExportError(f"{CONFIG_FILE}: env['kwargs'] must be a dict of keyword arguments, got {recorded!r}")
-    return gym.make(env_id, **{**recorded, **(env_kwargs or {})})
+    kwargs = {**recorded, **(env_kwargs or {})}
+    if render_mode is None:
+        return gym.make(env_id, **kwargs)
+    try:
+        return gym.make(env_id, **kwargs, render_mode=render_mode)
+    except TypeError as error:
+        if "render_mode" not in str(error):
+            raise
+        raise ExportError(
+            f"{env_id} takes no render_mode (gym.make(..., render_mode={render_mode!r}) refused it), so it cannot "
+            "record a video: give an env that renders rgb_array frames"
+        ) from error
+
+
+def exported_env(
+    config: Mapping[str, Any],
+    observation_space: gym.Space,
+    action_space: gym.Space,
+    env: GymEnv | str | None = None,
+    env_kwargs: Mapping[str, Any] | None = None,
+    render_mode: str | None = None,
+) -> tuple[VecEnv, bool]:
+    """The env to run an exported policy on: ``env``, or made from the folder's env id (or the id ``env``) with its
+    env kwargs (``env_kwargs`` over them), vectorised, normalised as the folder records, and checked against the
+    policy's spaces.
+
+    :param config: the folder's ``config.json`` content
+    :param observation_space: the policy's observation space
+    :param action_space: the policy's action space
+    :param render_mode: passed to ``gym.make`` when the env is made here (``"rgb_array"`` for a video)
+    :return: ``(venv, made)``: ``made`` when the env was made here (close it after use)
+    :raises ExportError: no env id to make one, an id that is not registered, or an env of other spaces
+    """
+    made = env is None or isinstance(env, str)
+    if not made and env_kwargs is not None:
+        raise ValueError("env_kwargs configure the env made from an id: give an env or env_kwargs, not both")
+    made_env = _make_env(config, env, env_kwargs, render_mode) if made else env  # type: ignore[arg-type]
+    venv = BaseAlgorithm._wrap_env(made_env, verbose=0)  # type: ignore[arg-type]
+    try:
+        if config.get("normalization") is not None and not _has_vec_normalize(venv):
+            venv = exported_vec_normalize(config, venv)
+        if venv.observation_space != observation_space or venv.action_space != action_space:
+            raise ExportError(
+                f"the env gives observations {venv.observation_space} and takes actions {venv.action_space}; the "
+                f"exported policy reads {observation_space} and acts in {action_space}: give the env it was trained on"
+            )
+    except BaseException:
+        if made:
+            venv.close()
+        raise
+    return venv, made
 
 
 def evaluate_exported(
@@ -339,7 +394,7 @@ def evaluate_exported(
 ) -> dict[str, Any]:
     """Returns of an exported policy on its env (or ``env``), with its normalisation if it recorded one.
 
-    :param folder: an exported folder
+    :param folder: an exported folder, or its ``hf://ORG/NAME`` address
     :param env: the env; ``None``: ``gym.make`` of the folder's env id with its env kwargs; an id (a str): that id
         with the folder's env kwargs (e.g. a distractor variant of the id it was trained on, at the same image size)
     :param n_episodes: episodes to run (>= 1)
@@ -352,22 +407,13 @@ def evaluate_exported(
     :raises ExportError: what :func:`load_policy` refuses, no env to make, or an env of other spaces
     """
     n_episodes = check_int("n_episodes", n_episodes, 1)
-    made = env is None or isinstance(env, str)
-    if not made and env_kwargs is not None:
+    if env is not None and not isinstance(env, str) and env_kwargs is not None:
         raise ValueError("env_kwargs configure the env made from an id: give an env or env_kwargs, not both")
-    policy = load_policy(folder, device, extra_classes)
-    config = read_config(folder)
-    made_env = _make_env(config, env, env_kwargs) if made else env  # type: ignore[arg-type]
-    venv = BaseAlgorithm._wrap_env(made_env, verbose=0)  # type: ignore[arg-type]
+    folder = local_folder(folder)  # an hf:// address: downloaded once
+    exported = _Exported(folder, extra_classes)
+    policy = exported.build_policy(device)
+    venv, made = exported_env(exported.config, policy.observation_space, policy.action_space, env, env_kwargs)
     try:
-        if config.get("normalization") is not None and not _has_vec_normalize(venv):
-            venv = exported_vec_normalize(config, venv)
-        if venv.observation_space != policy.observation_space or venv.action_space != policy.action_space:
-            raise ExportError(
-                f"the env gives observations {venv.observation_space} and takes actions {venv.action_space}; the "
-                f"exported policy reads {policy.observation_space} and acts in {policy.action_space}: give the env it "
-                "was trained on"
-            )
         if seed is not None:
             venv.seed(seed)
         returns, lengths = evaluate_policy(policy, venv, n_episodes, deterministic=deterministic, return_episode_rewards=True)
