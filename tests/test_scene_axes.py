@@ -23,7 +23,7 @@ from sb3_dbc.analysis import (  # noqa: E402
 )
 from sb3_dbc.analysis.invariance import PHYSICS_STATE_SPEC  # noqa: E402
 from sb3_dbc.envs.distractor_registry import background_kinds  # noqa: E402
-from sb3_dbc.envs.distractors import IdealGasBackground, StaticBackground  # noqa: E402
+from sb3_dbc.envs.distractors import DEFAULT_PHOTOS, IdealGasBackground, StaticBackground  # noqa: E402
 from sb3_dbc.envs.scene_axes import (  # noqa: E402
     COLOR_STEP_STD,
     DIFFICULTY_PRESETS,
@@ -541,5 +541,24 @@ def test_render_with_backgrounds_blends_the_floor_like_the_env():
         background = source.reset(np.random.default_rng(3)).copy()
         rendered = render_with_backgrounds(env, [get_physics_state(env)], background[None, None])
         np.testing.assert_array_equal(rendered[0], obs)
+    finally:
+        env.close()
+
+
+def test_dcs_levels_without_video_files_show_the_photographs_and_the_plain_video_default_the_clips():
+    from sb3_dbc.envs.video import VideoBackground
+
+    for level, count in (("medium", 8), ("hard", None)):
+        env = make(difficulty=level)
+        try:
+            env.reset(seed=0)
+            source = env.get_wrapper_attr("background").source
+            assert len(source.photo_names) == (count or len(DEFAULT_PHOTOS)), level
+        finally:
+            env.close()
+    env = make(distractor="video")
+    try:
+        env.reset(seed=0)
+        assert isinstance(env.get_wrapper_attr("background"), VideoBackground)
     finally:
         env.close()

@@ -56,7 +56,13 @@ from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, DISTRACTORS, dist
 from sb3_dbc.envs.distractors import StaticBackground
 from sb3_dbc.envs.registration import ENTRY_POINT, env_id
 from sb3_dbc.envs.rendering import BACKGROUND_REGIONS, RENDER_QUALITIES, DmcCamera, check_camera_id
-from sb3_dbc.envs.scene_axes import SceneAxesSpec, SceneDistraction, dcs_floor_alpha, resolve_difficulty
+from sb3_dbc.envs.scene_axes import (
+    DIFFICULTY_PRESETS,
+    SceneAxesSpec,
+    SceneDistraction,
+    dcs_floor_alpha,
+    resolve_difficulty,
+)
 from sb3_dbc.envs.wrappers import (
     ActionRepeat,
     CameraRender,
@@ -260,6 +266,12 @@ def make_dmc_env(
     kind = DISTRACTOR_KINDS.get(distractor)  # an unknown name is refused by distractor_spec below
     if distractor_options.get("video_count") is None and kind is not None and not kind.takes_video_files:
         video_count = None  # the preset's video count, with a background that takes no videos
+    video_sources = ("video_dir", "video_files", "video_source")
+    dcs_level = difficulty is not None and "video_count" in DIFFICULTY_PRESETS.get(difficulty, {})
+    if dcs_level and distractor == "video" and all(distractor_options.get(key) is None for key in video_sources):
+        # The suite's levels (4, 8, all videos) need more sources than the three bundled clips: without the user's
+        # files they show the photographs, as they always have.
+        distractor_options = {**distractor_options, "video_source": "photo_pans"}
     floor_alpha = _resolve_floor_alpha(domain, background, floor_alpha, chosen.pop("floor_alpha", None))
     background_dynamic = check_bool("background_dynamic", chosen.pop("background_dynamic", True))
     axes_spec = SceneAxesSpec(**chosen)
