@@ -1,5 +1,6 @@
-"""The ``sb3-dbc`` commands that go through rl_zoo3 (``train``, ``enjoy``), ``plot``, ``envs`` and ``export`` (with
-``enjoy --exported``), and what they share (the program name, the error type of bad input, the shipped configs)."""
+"""The ``sb3-dbc`` commands that go through rl_zoo3 (``train``, ``enjoy``), ``plot``, ``envs``, ``export`` (with
+``enjoy --exported``) and ``push``, and what they share (the program name, the error type of bad input, the shipped
+configs)."""
 
 from __future__ import annotations
 
