@@ -394,14 +394,12 @@ def read_config(folder: str | os.PathLike) -> dict[str, Any]:
     """``config.json`` of an exported folder, after checking every file against the manifest
     (:func:`check_manifest`), then its format and the entries every reader needs.
 
-    :param folder: the folder :func:`~sb3_dbc.sharing.export_policy` wrote, or its ``hf://ORG/NAME`` address on the
-        Hugging Face Hub (downloaded first: :func:`~sb3_dbc.sharing.hub.download`)
+    :param folder: the folder :func:`~sb3_dbc.sharing.export_policy` wrote (a local one: ``sb3_dbc.sharing.read_config``
+        also takes an ``hf://ORG/NAME`` address, see :func:`sb3_dbc.sharing.loading.read_config`)
     :raises ExportError: no such folder or file, a file changed since export, not JSON, another format or version, or
         an entry missing
     """
-    from sb3_dbc.sharing.hub import local_folder  # noqa: PLC0415  (hub reads configs: imports run one way)
-
-    path = local_folder(folder)
+    path = Path(folder)
     if not path.is_dir():
         raise ExportError(f"{os.fspath(folder)!r} is not a folder written by sb3_dbc.export_policy (no such folder)")
     file = path / CONFIG_FILE

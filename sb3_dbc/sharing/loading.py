@@ -40,12 +40,12 @@ from sb3_dbc.sharing.config import (
     ExportError,
     allowed_classes,
     config_class,
-    read_config,
     shapes_text,
     space_from_json,
     unique_state,
     value_from_json,
 )
+from sb3_dbc.sharing.config import read_config as read_local_config
 from sb3_dbc.sharing.hub import local_folder
 
 #: An sb3-dbc method (ObjectiveSAC or a subclass); named by its SAC base: the methods import this module.
@@ -59,7 +59,7 @@ class _Exported:
 
     def __init__(self, folder: str | os.PathLike, extra_classes: Iterable[type]) -> None:
         self.folder = local_folder(folder)  # an hf:// address: downloaded once, then read as a local folder
-        self.config = read_config(self.folder)
+        self.config = read_local_config(self.folder)
         self.classes = allowed_classes(extra_classes)
         self.policy_class = config_class(self.config, "policy", self.classes, DBCPolicy, "an sb3-dbc policy")
         self.algorithm_class = config_class(self.config, "algorithm", self.classes, SAC, "an sb3-dbc method")
@@ -143,6 +143,18 @@ class _Exported:
         if not objective_included:  # the objective keeps its fresh initialisation
             state.update({name: t for name, t in policy.state_dict().items() if name.startswith("aux_objective.")})
         policy.load_state_dict(state)
+
+
+def read_config(folder: str | os.PathLike) -> dict[str, Any]:
+    """``config.json`` of an exported folder, or of the folder at an ``hf://ORG/NAME`` address (downloaded first,
+    :func:`~sb3_dbc.sharing.hub.download`), after every check of :func:`sb3_dbc.sharing.config.read_config` (each
+    file against the manifest, the format).
+
+    :param folder: a folder written by :func:`~sb3_dbc.sharing.export_policy`, or its ``hf://`` address
+    :raises ExportError: what :func:`sb3_dbc.sharing.config.read_config` and :func:`~sb3_dbc.sharing.hub.download`
+        refuse
+    """
+    return read_local_config(local_folder(folder))
 
 
 def load_policy(folder: str | os.PathLike, device: th.device | str = "auto", extra_classes: Sequence[type] = ()) -> DBCPolicy:
