@@ -1123,3 +1123,10 @@ def test_a_make_dmc_env_export_with_a_replay_and_results(tmp_path):
     assert evaluation["replay"]["frames"] == 5 and evaluation["replay"]["fps"] == env.metadata["render_fps"]
     (result,) = ModelCard.load(folder / "README.md").data.eval_results
     assert result.dataset_name == "sb3_dbc/cartpole-swingup-v0"
+
+
+def test_loading_on_a_device_that_is_not_there_warns_naming_both(exported, monkeypatch):
+    monkeypatch.setattr(th.cuda, "is_available", lambda: False)  # the same on a GPU machine
+    with pytest.warns(UserWarning, match=r"device='cuda' was asked for, but CUDA is not available .*using cpu instead"):
+        policy = load_policy(exported[1], device="cuda")
+    assert next(policy.parameters()).device.type == "cpu"

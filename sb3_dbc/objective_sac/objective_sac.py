@@ -526,7 +526,8 @@ class ObjectiveSAC(GradientStep, SAC):
         """Continue training a folder written by :func:`sb3_dbc.export_policy` (no pickle is read): fresh optimizers,
         and an empty replay buffer or ``replay_buffer``; see :func:`sb3_dbc.sharing.model_from_exported`.
 
-        :param folder: the exported folder
+        :param folder: the exported folder, or ``"hf://ORG/NAME[@REVISION]"`` (downloaded from the Hugging Face Hub,
+            then checked the same way; the ``hub`` extra)
         :param env: the environment to train on
         :param replay_buffer: transitions to start from (``None``: an empty buffer)
         :param kwargs: ``extra_classes`` and constructor arguments that replace the exported ones

@@ -27,10 +27,10 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.running_mean_std import RunningMeanStd
 from stable_baselines3.common.type_aliases import GymEnv
-from stable_baselines3.common.utils import get_device
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 from sb3_dbc.common.checks import ArgumentTypeError, check_int
+from sb3_dbc.common.devices import resolve_device
 from sb3_dbc.common.freezing import freeze_encoder
 from sb3_dbc.objective_sac.policies import DBCPolicy
 from sb3_dbc.objective_sac.saving import class_path
@@ -112,7 +112,7 @@ class _Exported:
             ) from error
         self.load_weights(policy)
         policy.set_training_mode(False)
-        return policy.to(get_device(device))
+        return policy.to(resolve_device(device))  # a device that is not there warns, as the methods do
 
     def load_weights(self, policy: DBCPolicy) -> None:
         """Copy the folder's tensors into ``policy`` after checking they are exactly the ones it has.
