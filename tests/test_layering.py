@@ -1,8 +1,10 @@
 """The package's layers run one way: no module imports, directly or through others, a module that imports it back.
 
 Every ``import`` of an ``sb3_dbc`` module counts, at the top of a file or inside a function (a deferred import hides a
-cycle from Python's import machinery, not from a reader). An import of a package counts as an import of its
-``__init__``; ``from package import name`` counts as an import of the submodule ``name`` when there is one.
+cycle from Python's import machinery, not from a reader), and so does each module a package's ``_LAZY_EXPORTS``
+table names (:mod:`sb3_dbc.common.lazy_exports`: imported at the first use of a name). An import of a package counts
+as an import of its ``__init__``; ``from package import name`` counts as an import of the submodule ``name`` when
+there is one.
 """
 
 import ast
@@ -20,6 +22,23 @@ def module_files() -> dict[str, Path]:
             parts = parts[:-1]
         modules[".".join(parts)] = path
     return modules
+
+
+def _is_lazy_exports_table(node: ast.AST) -> bool:
+    """``_LAZY_EXPORTS = {"sb3_dbc.<module>": (...), ...}``, with or without a type annotation."""
+    if isinstance(node, ast.Assign):
+        names = [target.id for target in node.targets if isinstance(target, ast.Name)]
+    elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+        names = [node.target.id]
+    else:
+        return False
+    if "_LAZY_EXPORTS" not in names:
+        return False
+    keys = node.value.keys if isinstance(node.value, ast.Dict) else [None]
+    assert all(isinstance(key, ast.Constant) and str(key.value).startswith("sb3_dbc") for key in keys), (
+        "a _LAZY_EXPORTS table is a dict literal keyed by sb3_dbc module names (the layer check reads them)"
+    )
+    return True
 
 
 def import_graph() -> dict[str, set[str]]:
@@ -42,6 +61,8 @@ def import_graph() -> dict[str, set[str]]:
                     targets.append(submodule if submodule in modules else owner(node.module))
             elif isinstance(node, ast.Import):
                 targets += [owner(alias.name) for alias in node.names if alias.name.startswith("sb3_dbc")]
+            elif _is_lazy_exports_table(node):
+                targets += [owner(key.value) for key in node.value.keys]
             graph[name] |= {target for target in targets if target and target != name}
     return graph
 
@@ -98,6 +119,8 @@ def test_the_cycle_finder_finds_a_cycle():
 def test_the_package_has_no_import_cycles():
     graph = import_graph()
     assert "sb3_dbc.objective_sac.objective_sac" in graph and graph["sb3_dbc.dbc.dbc"]
+    assert {"sb3_dbc.dbc", "sb3_dbc.common.allocator"} <= graph["sb3_dbc"]  # lazy re-exports count as imports
+    assert "sb3_dbc.envs.dmc" in graph["sb3_dbc.envs"] and "sb3_dbc.analysis.tsne" in graph["sb3_dbc.analysis"]
     found = cycles(graph)
     details = [{module: sorted(graph[module] & set(cycle)) for module in cycle} for cycle in found]
     assert not found, f"import cycles (module -> the cycle's modules it imports): {details}"

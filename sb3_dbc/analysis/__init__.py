@@ -12,37 +12,46 @@
 * :func:`distractor_gallery`: a PNG grid of observations, one row per distractor setting.
 * :mod:`~sb3_dbc.analysis.metric_scale`: the latent scale the bisimulation loss asks for (reward gaps over its pairs,
   its fixed point ``E[gap] / (1 - c)``), against what a tanh or a LayerNorm latent can give.
+
+The names are imported from their modules on first use (:mod:`sb3_dbc.common.lazy_exports`).
 """
 
-from sb3_dbc.analysis.encoding import EXTRACTORS, encode_observations, get_features_extractor, value_estimates
-from sb3_dbc.analysis.gallery import AXIS_GALLERY_SETTINGS, GALLERY_SETTINGS, distractor_gallery
-from sb3_dbc.analysis.generalization import evaluate_zero_shot
-from sb3_dbc.analysis.invariance import (
-    PROBE_AXES,
-    InvarianceCallback,
-    collect_physics_states,
-    get_physics_state,
-    invariance_score,
-    render_probe,
-    render_with_backgrounds,
-    sample_background_clips,
-    score_latents,
-    score_observations,
-    score_pixels,
-)
-from sb3_dbc.analysis.metric_scale import (
-    coordinate_gap,
-    fixed_point_distance,
-    latent_scale,
-    layer_norm_gain,
-    pair_permutation,
-    pair_reward_gaps,
-    random_action_rewards,
-)
-from sb3_dbc.analysis.rollout import ACTION_SOURCES
-from sb3_dbc.analysis.state_invariance import find_state_distractors, record_true_states, state_invariance_score
-from sb3_dbc.analysis.transfer import encoder_modules, freeze_encoder, transfer_encoder
-from sb3_dbc.analysis.tsne import LatentTSNE, collect_observations, latent_tsne
+from sb3_dbc.common.lazy_exports import lazy_exports
+
+#: module -> the names re-exported from it, imported at first use (the tools import dm-control, MuJoCo and SB3).
+_LAZY_EXPORTS = {
+    "sb3_dbc.analysis.encoding": ("EXTRACTORS", "encode_observations", "get_features_extractor", "value_estimates"),
+    "sb3_dbc.analysis.gallery": ("AXIS_GALLERY_SETTINGS", "GALLERY_SETTINGS", "distractor_gallery"),
+    "sb3_dbc.analysis.generalization": ("evaluate_zero_shot",),
+    "sb3_dbc.analysis.invariance": (
+        "PROBE_AXES",
+        "InvarianceCallback",
+        "collect_physics_states",
+        "get_physics_state",
+        "invariance_score",
+        "render_probe",
+        "render_with_backgrounds",
+        "sample_background_clips",
+        "score_latents",
+        "score_observations",
+        "score_pixels",
+    ),
+    "sb3_dbc.analysis.metric_scale": (
+        "coordinate_gap",
+        "fixed_point_distance",
+        "latent_scale",
+        "layer_norm_gain",
+        "pair_permutation",
+        "pair_reward_gaps",
+        "random_action_rewards",
+    ),
+    "sb3_dbc.analysis.rollout": ("ACTION_SOURCES",),
+    "sb3_dbc.analysis.state_invariance": ("find_state_distractors", "record_true_states", "state_invariance_score"),
+    "sb3_dbc.analysis.transfer": ("encoder_modules", "freeze_encoder", "transfer_encoder"),
+    "sb3_dbc.analysis.tsne": ("LatentTSNE", "collect_observations", "latent_tsne"),
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY_EXPORTS, globals())
 
 __all__ = [
     "ACTION_SOURCES",

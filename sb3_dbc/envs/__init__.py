@@ -2,12 +2,10 @@
 (:mod:`sb3_dbc.envs.highway`); task-irrelevant state dimensions (:mod:`sb3_dbc.envs.state_distractors`). The
 distractor kinds are listed in :mod:`sb3_dbc.envs.distractor_registry`; every
 ``sb3_dbc/...`` Gymnasium id is registered by :mod:`sb3_dbc.envs.registration` when this package is imported.
+The builders and wrappers are imported from their modules on first use (:mod:`sb3_dbc.common.lazy_exports`).
 """
 
-from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, DISTRACTORS, DistractorKind, DistractorSpec
-from sb3_dbc.envs.distractors import DEFAULT_PHOTOS, BackgroundSource, IdealGasBackground, PhotoPanBackground
-from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT, make_dmc_env
-from sb3_dbc.envs.highway import make_highway_env
+from sb3_dbc.common.lazy_exports import lazy_exports
 from sb3_dbc.envs.registration import (
     HIGHWAY_ENV_ID,
     env_id,
@@ -15,23 +13,34 @@ from sb3_dbc.envs.registration import (
     register_env_ids,
     register_highway_envs,
 )
-from sb3_dbc.envs.scene_axes import DIFFICULTY_PRESETS, CameraDistraction, ColorDistraction, SceneAxesSpec
-from sb3_dbc.envs.state_distractors import STATE_DISTRACTOR_KINDS, StateDistractorWrapper
-from sb3_dbc.envs.video import (
-    BUNDLED_CLIPS,
-    DEFAULT_CLIPS,
-    HELD_OUT_CLIPS,
-    TRAIN_CLIPS,
-    VIDEO_EXTENSIONS,
-    VideoBackground,
-    bundled_clip_files,
-    find_video_files,
-    split_video_files,
-)
-from sb3_dbc.envs.visualize import frame_strip, save_frame_strip
-from sb3_dbc.envs.wrappers import ActionRepeat, ChannelFrameStack, DmcPixelObservation, FlattenDmcState
 
-register_env_ids()  # does not import highway-env (an optional dependency)
+# Registering imports neither dm-control nor highway-env (an optional dependency): the entry points are strings.
+register_env_ids()
+
+#: module -> the names re-exported from it, imported at first use (the builders import dm-control and MuJoCo).
+_LAZY_EXPORTS = {
+    "sb3_dbc.envs.distractor_registry": ("DISTRACTOR_KINDS", "DISTRACTORS", "DistractorKind", "DistractorSpec"),
+    "sb3_dbc.envs.distractors": ("DEFAULT_PHOTOS", "BackgroundSource", "IdealGasBackground", "PhotoPanBackground"),
+    "sb3_dbc.envs.dmc": ("PLANET_ACTION_REPEAT", "make_dmc_env"),
+    "sb3_dbc.envs.highway": ("make_highway_env",),
+    "sb3_dbc.envs.scene_axes": ("DIFFICULTY_PRESETS", "CameraDistraction", "ColorDistraction", "SceneAxesSpec"),
+    "sb3_dbc.envs.state_distractors": ("STATE_DISTRACTOR_KINDS", "StateDistractorWrapper"),
+    "sb3_dbc.envs.video": (
+        "BUNDLED_CLIPS",
+        "DEFAULT_CLIPS",
+        "HELD_OUT_CLIPS",
+        "TRAIN_CLIPS",
+        "VIDEO_EXTENSIONS",
+        "VideoBackground",
+        "bundled_clip_files",
+        "find_video_files",
+        "split_video_files",
+    ),
+    "sb3_dbc.envs.visualize": ("frame_strip", "save_frame_strip"),
+    "sb3_dbc.envs.wrappers": ("ActionRepeat", "ChannelFrameStack", "DmcPixelObservation", "FlattenDmcState"),
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY_EXPORTS, globals())
 
 __all__ = [
     "BUNDLED_CLIPS",

@@ -21,6 +21,10 @@ Keyword arguments given to ``gym.make`` go to the entry point and override the i
     env = gym.make("sb3_dbc/cheetah-run-video-v0", image_size=64)
 
 No ``TimeLimit`` is added (``max_episode_steps=None``): the env's own time limit ends each episode, as a truncation.
+
+Registering imports neither dm-control nor highway-env: the entry points are strings, imported by ``gym.make``, and
+the suite's tasks are listed in :data:`SUITE_TASKS` (``dm_control.suite`` imports MuJoCo and every domain;
+``tests/test_import.py`` checks the list against the installed dm-control).
 """
 
 from __future__ import annotations
@@ -28,7 +32,6 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-from dm_control import suite
 
 from sb3_dbc.envs.distractor_registry import background_kinds
 from sb3_dbc.envs.scene_axes import DIFFICULTY_ID_INFIXES
@@ -39,6 +42,7 @@ __all__ = [
     "HIGHWAY_ENTRY_POINT",
     "HIGHWAY_ENV_ID",
     "NAMESPACE",
+    "SUITE_TASKS",
     "base_env_ids",
     "distractor_env_id",
     "env_id",
@@ -48,6 +52,28 @@ __all__ = [
     "register_highway_envs",
 ]
 
+#: ``dm_control.suite.ALL_TASKS`` as of dm-control 1.0.50 (constraints.txt), in its order: ``(domain, task)`` pairs.
+SUITE_TASKS: tuple[tuple[str, str], ...] = (
+    *(("acrobot", task) for task in ("swingup", "swingup_sparse")),
+    ("ball_in_cup", "catch"),
+    *(("cartpole", task) for task in ("balance", "balance_sparse", "swingup", "swingup_sparse", "two_poles", "three_poles")),
+    ("cheetah", "run"),
+    *(("dog", task) for task in ("stand", "walk", "trot", "run", "fetch")),
+    *(("finger", task) for task in ("spin", "turn_easy", "turn_hard")),
+    *(("fish", task) for task in ("upright", "swim")),
+    *(("hopper", task) for task in ("stand", "hop")),
+    *(("humanoid", task) for task in ("stand", "walk", "run", "run_pure_state")),
+    *(("humanoid_CMU", task) for task in ("stand", "walk", "run")),
+    *(("lqr", task) for task in ("lqr_2_1", "lqr_6_2")),
+    *(("manipulator", task) for task in ("bring_ball", "bring_peg", "insert_ball", "insert_peg")),
+    ("pendulum", "swingup"),
+    *(("point_mass", task) for task in ("easy", "hard")),
+    *(("quadruped", task) for task in ("walk", "run", "escape", "fetch")),
+    *(("reacher", task) for task in ("easy", "hard")),
+    *(("stacker", task) for task in ("stack_2", "stack_4")),
+    *(("swimmer", task) for task in ("swimmer6", "swimmer15")),
+    *(("walker", task) for task in ("stand", "walk", "run")),
+)
 #: Namespace of the registered ids.
 NAMESPACE = "sb3_dbc"
 #: Entry point of the dm-control ids.
@@ -71,10 +97,10 @@ def env_id(domain: str, task: str) -> str:
 def register_dmc_envs() -> list[str]:
     """Register every dm-control suite task (idempotent: ids already registered are left alone).
 
-    :return: the ids of all suite tasks, in ``dm_control.suite.ALL_TASKS`` order.
+    :return: the ids of all suite tasks, in ``dm_control.suite.ALL_TASKS`` order (:data:`SUITE_TASKS`).
     """
     ids = []
-    for domain, task in suite.ALL_TASKS:
+    for domain, task in SUITE_TASKS:
         name = env_id(domain, task)
         ids.append(name)
         if name not in gym.registry:

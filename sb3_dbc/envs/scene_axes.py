@@ -31,14 +31,15 @@ import copy
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
-from typing import Any, SupportsFloat
+from typing import TYPE_CHECKING, Any, SupportsFloat
 
 import gymnasium as gym
-import mujoco
 import numpy as np
-from dm_control.mujoco.engine import Physics
 
 from sb3_dbc.common.checks import check_bool, check_choice, check_number
+
+if TYPE_CHECKING:  # MuJoCo is imported where it is used: the env registration reads this module's presets
+    from dm_control.mujoco.engine import Physics
 
 __all__ = [
     "CAMERA_ANGLE_DELTA",
@@ -134,6 +135,8 @@ class ColorDistraction:
         on_world = model.geom_bodyid == 0
         selected = ~on_world
         if self.floor:
+            import mujoco
+
             selected |= on_world & (model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE)
         default_rgba = np.all(np.isclose(model.geom_rgba, [0.5, 0.5, 0.5, 1.0]), axis=1)
         uses_material = (model.geom_matid >= 0) & default_rgba
@@ -248,6 +251,8 @@ class CameraDistraction:
         self._rng = np.random.default_rng()
 
     def _stock_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        import mujoco
+
         model, data = self.physics.model, self.physics.data
         mujoco.mj_camlight(model.ptr, data.ptr)  # the model's own pose for the current state
         return np.array(data.cam_xpos[self.camera_id]), np.array(data.cam_xmat[self.camera_id]).reshape(3, 3)
