@@ -109,16 +109,22 @@ def measure(args) -> dict[str, list[float]]:
     return time_train_steps(contenders, args)
 
 
-def print_flops(contenders: dict, args) -> None:
-    """Floating-point operations per gradient step of each contender, by kind (torch's FlopCounterMode; two steps,
-    so that the actor's every-second-step update counts half)."""
+def flop_counts(model, batch_size: int) -> dict[str, float]:
+    """GFLOP per gradient step of ``model`` by ATen operation (``"convolution"``, ``"convolution_backward"``,
+    ``"mm"``, ...), as torch's FlopCounterMode computes them from the operands' shapes; over two steps, so that the
+    actor's every-second-step update counts half."""
     from torch.utils.flop_counter import FlopCounterMode
 
+    with FlopCounterMode(display=False) as counter:
+        model.train(gradient_steps=2, batch_size=batch_size)
+    return {str(op).split(".")[1]: n / 2e9 for op, n in counter.get_flop_counts()["Global"].items()}
+
+
+def print_flops(contenders: dict, args) -> None:
+    """Floating-point operations per gradient step of each contender, by kind (:func:`flop_counts`)."""
     print("GFLOP per gradient step (convolutions forward / backward, matrix products, total):")
     for name, model in contenders.items():
-        with FlopCounterMode(display=False) as counter:
-            model.train(gradient_steps=2, batch_size=args.batch_size)
-        counts = {str(op).split(".")[1]: n / 2e9 for op, n in counter.get_flop_counts()["Global"].items()}
+        counts = flop_counts(model, args.batch_size)
         conv, conv_backward = counts.get("convolution", 0.0), counts.get("convolution_backward", 0.0)
         matmul = counts.get("mm", 0.0) + counts.get("addmm", 0.0) + counts.get("bmm", 0.0)
         print(f"  {name:<34} {conv:6.1f} / {conv_backward:6.1f}  {matmul:6.1f}  {sum(counts.values()):6.1f}")
