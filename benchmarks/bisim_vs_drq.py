@@ -43,11 +43,10 @@ from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
 from sb3_dbc.envs.video import HELD_OUT_CLIPS, TRAIN_CLIPS
 from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
 from sb3_dbc.experiments.sweep import (
-    METHOD_KWARGS,
     METHOD_LABELS,
-    PLANET_MODEL_KWARGS,
     RunSpec,
     describe_machine,
+    planet_model_kwargs,
     prepare_run_process,
     sweep_header,
 )
@@ -107,14 +106,8 @@ def make_specs(args: argparse.Namespace) -> list[RunSpec]:
     # Seed by seed, every method within a seed: a grid cut short holds comparable runs of every method.
     for size, setting, seed, method in itertools.product(args.image_sizes, settings, args.seeds, methods):
         env_kwargs = {"image_size": size, "action_repeat": ACTION_REPEAT, "frame_stack": 3, **SETTINGS[setting]}
-        own = METHOD_KWARGS.get(method, {})
-        model_kwargs: dict[str, Any] = {
-            key: value for key, value in PLANET_MODEL_KWARGS.items() if isinstance(value, dict) or key not in own
-        }
-        model_kwargs["precision"] = args.precision
         if args.quick:
             env_kwargs["render_quality"] = "fast"
-            model_kwargs.update(batch_size=16, learning_starts=50, policy_kwargs={"net_arch": [32, 32]})
         spec = RunSpec(
             method=method,
             domain=DOMAIN,
@@ -123,7 +116,7 @@ def make_specs(args: argparse.Namespace) -> list[RunSpec]:
             steps=steps,
             folder="",
             env_kwargs=env_kwargs,
-            model_kwargs=model_kwargs,
+            model_kwargs=planet_model_kwargs(method, args.precision, args.quick),
             eval_freq=eval_freq,
             eval_episodes=args.eval_episodes,
             final_episodes=args.eval_episodes,

@@ -64,11 +64,10 @@ from sb3_dbc.envs import distractors
 from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
 from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
 from sb3_dbc.experiments.sweep import (
-    METHOD_KWARGS,
     METHOD_LABELS,
-    PLANET_MODEL_KWARGS,
     RunSpec,
     describe_machine,
+    planet_model_kwargs,
     prepare_run_process,
     sweep_header,
 )
@@ -189,15 +188,7 @@ def make_specs(args: argparse.Namespace) -> list[RunSpec]:
                 env_kwargs["render_quality"] = "fast"
             for method in args.methods:
                 for seed in args.seeds:
-                    # The benchmark's scale, less what the method sets itself (drq_paper's batch 512); nested dicts
-                    # (policy_kwargs) merge key by key in make_model.
-                    own = METHOD_KWARGS.get(method, {})
-                    model_kwargs: dict[str, Any] = {
-                        key: value for key, value in PLANET_MODEL_KWARGS.items() if isinstance(value, dict) or key not in own
-                    }
-                    model_kwargs["precision"] = args.precision
-                    if args.quick:
-                        model_kwargs.update(batch_size=16, learning_starts=50, policy_kwargs={"net_arch": [32, 32]})
+                    model_kwargs = planet_model_kwargs(method, args.precision, args.quick)
                     spec = RunSpec(
                         method=method,
                         domain=domain,

@@ -184,6 +184,25 @@ PLANET_MODEL_KWARGS: dict[str, Any] = {
     "buffer_size": 100_000,
     "policy_kwargs": {"net_arch": [1024, 1024], "features_extractor_kwargs": {"features_dim": 50}},
 }
+#: What a benchmark's ``--quick`` smoke run changes in :data:`PLANET_MODEL_KWARGS`.
+QUICK_MODEL_KWARGS: dict[str, Any] = {"batch_size": 16, "learning_starts": 50, "policy_kwargs": {"net_arch": [32, 32]}}
+
+
+def planet_model_kwargs(method: str, precision: str, quick: bool = False) -> dict[str, Any]:
+    """A run's ``model_kwargs`` at the PlaNet benchmark's scale: :data:`PLANET_MODEL_KWARGS` less what the method sets
+    itself (``drq_paper``'s batch 512; nested dicts such as ``policy_kwargs`` merge key by key in :func:`make_model`),
+    with ``precision``, and :data:`QUICK_MODEL_KWARGS` over it for a smoke run.
+
+    :param method: a key of :data:`METHODS`
+    :param precision: the ``precision`` argument of the method
+    :param quick: a smoke run's tiny sizes
+    """
+    own = METHOD_KWARGS.get(method, {})
+    kwargs = {key: value for key, value in PLANET_MODEL_KWARGS.items() if isinstance(value, dict) or key not in own}
+    kwargs["precision"] = precision
+    if quick:
+        kwargs.update(QUICK_MODEL_KWARGS)
+    return kwargs
 
 
 @dataclass(frozen=True)
