@@ -31,7 +31,6 @@ from __future__ import annotations
 import argparse
 import copy
 import functools
-import importlib
 import inspect
 import itertools
 import json
@@ -141,18 +140,12 @@ def accepted_env_kwargs(env_id: str) -> list[str] | None:
     import gymnasium as gym
 
     from sb3_dbc.envs.distractor_registry import DISTRACTOR_ARGUMENTS
+    from sb3_dbc.zoo.setup_checks import entry_point_parameters
 
-    entry_point = gym.spec(env_id).entry_point
-    if isinstance(entry_point, str):
-        module, _, name = entry_point.partition(":")
-        try:
-            entry_point = getattr(importlib.import_module(module), name)
-        except (ImportError, AttributeError):
-            return None
-    try:
-        parameters = list(inspect.signature(entry_point).parameters.values())
-    except (TypeError, ValueError):
+    resolved = entry_point_parameters(gym.spec(env_id).entry_point)
+    if resolved is None:
         return None
+    entry_point, parameters = resolved
     keyword = (inspect.Parameter.KEYWORD_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
     names = {p.name for p in parameters if p.kind in keyword}
     if any(p.kind == p.VAR_KEYWORD for p in parameters):

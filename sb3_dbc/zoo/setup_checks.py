@@ -17,6 +17,7 @@ __all__ = [
     "PACKAGE_DIR",
     "SetupError",
     "check_behind",
+    "entry_point_parameters",
     "is_input_check",
     "missing_folders",
     "remove_created_folders",
@@ -51,13 +52,12 @@ def is_input_check(error: BaseException) -> bool:
     return filename.is_relative_to(PACKAGE_DIR) and line.startswith("raise ")
 
 
-def unknown_keyword_hint(error: BaseException, entry_point: Any) -> str | None:
-    # Python's own "f() got an unexpected keyword argument 'x'": name the accepted ones, with a close match.
-    if not isinstance(error, TypeError):
-        return None
-    match = re.search(r"got an unexpected keyword argument '(\w+)'", str(error))
-    if match is None:
-        return None
+def entry_point_parameters(entry_point: Any) -> tuple[Any, list[inspect.Parameter]] | None:
+    """An env's entry point and the parameters of its signature.
+
+    :param entry_point: a callable, or a ``"module:name"`` string as Gymnasium registers it
+    :return: ``(the callable, its parameters)``, or ``None`` if it cannot be imported or inspected
+    """
     if isinstance(entry_point, str):
         module, _, name = entry_point.partition(":")
         try:
@@ -65,10 +65,22 @@ def unknown_keyword_hint(error: BaseException, entry_point: Any) -> str | None:
         except (ImportError, AttributeError):
             return None
     try:
-        parameters = inspect.signature(entry_point).parameters
+        return entry_point, list(inspect.signature(entry_point).parameters.values())
     except (TypeError, ValueError):
         return None
-    accepted = sorted(name for name, p in parameters.items() if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
+
+
+def unknown_keyword_hint(error: BaseException, entry_point: Any) -> str | None:
+    # Python's own "f() got an unexpected keyword argument 'x'": name the accepted ones, with a close match.
+    if not isinstance(error, TypeError):
+        return None
+    match = re.search(r"got an unexpected keyword argument '(\w+)'", str(error))
+    if match is None:
+        return None
+    resolved = entry_point_parameters(entry_point)
+    if resolved is None:
+        return None
+    accepted = sorted(p.name for p in resolved[1] if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
     name = match.group(1)
     return f"unknown env keyword argument {name!r}{close_match_hint(name, accepted)}; accepted: {', '.join(accepted)}"
 
