@@ -92,7 +92,7 @@ def test_checkpointed_specs_refuse_probes_and_bad_frequencies(tmp_path):
 def test_drq_method_has_the_values_of_zoo_configs_drq_yml():
     entry = yaml.safe_load((CONFIGS / "drq.yml").read_text())["sb3_dbc/cartpole-swingup-v0"]
     _, _, kwargs = sweep.METHODS["drq"]
-    merged = merge_kwargs(planet.PLANET_MODEL_KWARGS, kwargs)
+    merged = merge_kwargs(sweep.PLANET_MODEL_KWARGS, kwargs)
     keys = ("augmentation", "augmentation_kwargs", "encoder_tau", "ent_coef_lr", "batch_size", "learning_starts")
     for key in (*keys, "update_order", "ent_coef_loss_on"):
         assert merged[key] == entry[key], key
