@@ -294,6 +294,14 @@ def manifest_bytes(files: Mapping[str, bytes]) -> bytes:
     return (json.dumps(manifest, indent=1) + "\n").encode()
 
 
+def _read_json(file: Path) -> Any:
+    """The JSON in ``file``; :raises ExportError: it is not valid UTF-8 JSON (a truncated or corrupt file)."""
+    try:
+        return json.loads(file.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ExportError(f"{file} is truncated or corrupt: not valid JSON ({error})") from error
+
+
 def _old_export_version(folder: Path) -> str:
     try:  # only for the message: the file is not trusted
         return str(json.loads((folder / CONFIG_FILE).read_text(encoding="utf-8"))["versions"]["sb3_dbc"])
@@ -310,10 +318,7 @@ def _manifest_entries(folder: Path) -> list[dict[str, Any]]:
             "exports listed a sha256 for every file (or the manifest was removed), its config.json cannot be checked; "
             "refused: re-export it with this sb3-dbc (sb3-dbc export RUN_OR_ZIP FOLDER)"
         )
-    try:
-        manifest = json.loads(file.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise ExportError(f"{file} is truncated or corrupt: not valid JSON ({error})") from error
+    manifest = _read_json(file)
     if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
         raise ExportError(f"{file} is not an sb3-dbc export manifest (its 'format' is not {MANIFEST_FORMAT!r})")
     entries = manifest.get("files")
@@ -406,10 +411,7 @@ def read_config(folder: str | os.PathLike) -> dict[str, Any]:
     if not file.is_file():
         raise ExportError(f"{os.fspath(folder)!r} has no {CONFIG_FILE}: it is not a folder written by sb3_dbc.export_policy")
     check_manifest(path)
-    try:
-        config = json.loads(file.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise ExportError(f"{file} is truncated or corrupt: not valid JSON ({error})") from error
+    config = _read_json(file)
     if not isinstance(config, dict) or config.get("format") != FORMAT:
         raise ExportError(f"{file} is not an sb3-dbc export (its 'format' is not {FORMAT!r})")
     if config.get("format_version") != FORMAT_VERSION:
