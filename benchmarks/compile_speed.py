@@ -16,7 +16,7 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 
-from sb3_dbc import DBCEncoder
+from sb3_dbc import PixelEncoder
 from sb3_dbc.common.precision import autocast, bf16_supported
 
 
@@ -29,7 +29,7 @@ def main() -> None:
     args = parser.parse_args()
 
     space = spaces.Box(0, 255, (9, args.image_size, args.image_size), np.uint8)
-    trunk = DBCEncoder(space).trunk
+    trunk = PixelEncoder(space).trunk
     x = th.rand(args.batch_size, *space.shape)
     precisions = [False, True] if bf16_supported("cpu") else [False]
 

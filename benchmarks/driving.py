@@ -12,7 +12,7 @@ Methods (``--methods``), same agent-step budget and seeds:
   (``benchmarks/invariance_study.py``, ``docs/results.md``);
 * ``sac``: :class:`sb3_dbc.EncoderSAC`, the paper's "SAC" baseline: DBCSAC's agent (the same encoder, 50-d latent,
   MLPs, optimisers and update schedule) with no auxiliary loss;
-* ``sb3_sac`` (not run by default): SB3's ``SAC("CnnPolicy")`` with :class:`sb3_dbc.DBCEncoder` and DBCSAC's SAC
+* ``sb3_sac`` (not run by default): SB3's ``SAC("CnnPolicy")`` with :class:`sb3_dbc.PixelEncoder` and DBCSAC's SAC
   settings (learning rate 1e-3, tau 0.01, gamma 0.99, initial temperature 0.1); SB3 gives the actor its own
   encoder copy; float32 only (SB3 has no ``precision``);
 * ``zero`` (reference, no training): always ``[throttle, steer] = [0, 0]``, i.e. keep the lane at the start speed;
@@ -168,7 +168,7 @@ def make_learner(spec: DrivingRunSpec, env: Any) -> Any:
         return make_model(spec, env)
     from stable_baselines3 import SAC
 
-    from sb3_dbc import DBCEncoder, FrameStackReplayBuffer
+    from sb3_dbc import FrameStackReplayBuffer, PixelEncoder
 
     kwargs = merge_kwargs(
         {
@@ -181,7 +181,7 @@ def make_learner(spec: DrivingRunSpec, env: Any) -> Any:
         },
         spec.model_kwargs,
     )
-    kwargs["policy_kwargs"]["features_extractor_class"] = DBCEncoder
+    kwargs["policy_kwargs"]["features_extractor_class"] = PixelEncoder
     return SAC("CnnPolicy", env, replay_buffer_class=FrameStackReplayBuffer, seed=spec.seed, verbose=0, **kwargs)
 
 

@@ -39,7 +39,7 @@ _LAZY_EXPORTS = {
     "sb3_dbc.buffers": ("DictFrameStackReplayBuffer", "FrameStackReplayBuffer"),
     "sb3_dbc.checkpoints": ("ResumableCheckpoint", "resume"),
     "sb3_dbc.common.allocator": ("tune_cpu_allocator",),
-    "sb3_dbc.common.torch_layers": ("DBCEncoder",),
+    "sb3_dbc.common.torch_layers": ("PixelEncoder", "DBCEncoder"),  # DBCEncoder: its name before 0.1.0
     "sb3_dbc.dbc": ("DBCSAC",),
     "sb3_dbc.envs": ("make_dmc_env", "make_highway_env", "split_video_files"),
     "sb3_dbc.objective_sac": ("ObjectiveSAC",),
@@ -52,7 +52,7 @@ __all__ = [
     "DBCSAC",
     "CastroBisimSAC",
     "ContrastiveSAC",
-    "DBCEncoder",
+    "PixelEncoder",
     "DeepMDPSAC",
     "EncoderSAC",
     "DictFrameStackReplayBuffer",

@@ -20,7 +20,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor  # noqa:
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 from torch import nn  # noqa: E402
 
-from sb3_dbc import DBCSAC, DBCEncoder, make_dmc_env  # noqa: E402
+from sb3_dbc import DBCSAC, PixelEncoder, make_dmc_env  # noqa: E402
 from sb3_dbc.analysis import (  # noqa: E402
     InvarianceCallback,
     collect_physics_states,
@@ -157,7 +157,7 @@ def test_render_with_backgrounds_rejects_bad_background_frames(cheetah_gas):
 
 def test_invariance_score_is_zero_for_an_agent_only_encoder_and_large_for_a_whole_image_encoder(cheetah_gas):
     agent_only = sac(cheetah_gas, NonGreyPixels, features_dim=16)
-    whole_image = sac(cheetah_gas, DBCEncoder, features_dim=16)
+    whole_image = sac(cheetah_gas, PixelEncoder, features_dim=16)
     kwargs = dict(n_states=8, n_backgrounds=3, seed=0)
     agent = invariance_score(agent_only, cheetah_gas, return_observations=True, **kwargs)
     whole = invariance_score(whole_image, cheetah_gas, **kwargs)
@@ -183,7 +183,7 @@ def test_invariance_score_is_zero_for_an_agent_only_encoder_and_large_for_a_whol
 
 
 def test_invariance_score_is_reproducible_and_accepts_random_actions_and_another_source(cheetah_gas):
-    model = sac(cheetah_gas, DBCEncoder, features_dim=8)
+    model = sac(cheetah_gas, PixelEncoder, features_dim=8)
     first = invariance_score(model, cheetah_gas, n_states=4, n_backgrounds=2, actions="random", seed=5)
     again = invariance_score(model, DummyVecEnv([lambda: cheetah_gas]), n_states=4, n_backgrounds=2, actions="random", seed=5)
     assert first == again
@@ -195,7 +195,7 @@ def test_invariance_score_is_reproducible_and_accepts_random_actions_and_another
 
 
 def test_invariance_score_errors(cheetah_gas):
-    model = sac(cheetah_gas, DBCEncoder, features_dim=8)
+    model = sac(cheetah_gas, PixelEncoder, features_dim=8)
     plain = make_dmc_env("cheetah", "run", distractor="none", seed=0, **FAST)
     small = make_dmc_env("cheetah", "run", distractor="ideal_gas", seed=0, image_size=24, render_quality="fast")
     try:
@@ -251,7 +251,7 @@ def test_models_scored_on_one_probe_see_identical_pixels(cheetah_gas):
     probe = render_probe(cheetah_gas, states, 3, seed=1)
     assert probe.shape == (3, 5, 9, SIZE, SIZE) and probe.dtype == np.uint8
     assert np.array_equal(probe, render_probe(cheetah_gas, states, 3, seed=1))
-    first, second = sac(cheetah_gas, DBCEncoder, features_dim=8), tiny_dbcsac(cheetah_gas)
+    first, second = sac(cheetah_gas, PixelEncoder, features_dim=8), tiny_dbcsac(cheetah_gas)
     # invariance_score on given states is score_observations on their probe.
     given = invariance_score(first, cheetah_gas, n_backgrounds=3, physics_states=states, seed=1)
     assert given["actions"] == "given" and given["n_states"] == 5
@@ -304,7 +304,7 @@ def test_encoders_and_values_are_the_ones_the_model_trains(walker_gas):
         q_min = th.min(*model.critic(tensor, actions)).flatten().numpy()
     np.testing.assert_allclose(encode_observations(model, obs, batch_size=2), expected, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(value_estimates(model, obs), q_min, rtol=1e-5, atol=1e-6)
-    plain = sac(walker_gas, DBCEncoder, **TINY_ENCODER)
+    plain = sac(walker_gas, PixelEncoder, **TINY_ENCODER)
     assert get_features_extractor(plain) is plain.critic.features_extractor
     assert get_features_extractor(plain, "actor") is plain.actor.features_extractor
     with pytest.raises(ValueError, match=r"Expected a batch of observations of shape \(n, 9, 32, 32\)"):
@@ -318,7 +318,7 @@ def test_on_policy_models_use_their_value_extractor_and_value_head(walker_gas):
         n_steps=16,
         batch_size=16,
         policy_kwargs=dict(
-            features_extractor_class=DBCEncoder,
+            features_extractor_class=PixelEncoder,
             features_extractor_kwargs=dict(TINY_ENCODER),
             net_arch=[16],
         ),
@@ -493,7 +493,7 @@ def test_transfer_to_plain_sac_freezes_all_its_extractors(walker_gas):
     target = transfer_encoder(source, walker_gas, SAC, learning_starts=10, batch_size=8, buffer_size=100, seed=3)
     modules = encoder_modules(target)
     assert len(modules) == 3  # critic, target critic and the actor's own extractor
-    assert all(isinstance(module, DBCEncoder) for module in modules)
+    assert all(isinstance(module, PixelEncoder) for module in modules)
     actor_before = _state(target.actor)
     target.learn(30)
     for module in modules:
@@ -510,7 +510,7 @@ def test_transfer_errors(walker_gas, cheetah_gas):
             walker_gas,
             buffer_size=10,
             policy_kwargs=dict(
-                features_extractor_class=DBCEncoder, features_extractor_kwargs=dict(TINY_ENCODER, features_dim=4)
+                features_extractor_class=PixelEncoder, features_extractor_kwargs=dict(TINY_ENCODER, features_dim=4)
             ),
         )
     small = make_dmc_env("walker", "stand", distractor="ideal_gas", seed=0, image_size=24, render_quality="fast")

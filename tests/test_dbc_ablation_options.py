@@ -9,7 +9,7 @@ from gymnasium import spaces
 from stable_baselines3.common.logger import configure
 
 from sb3_dbc import DBCSAC, EncoderSAC
-from sb3_dbc.common.torch_layers import DBCEncoder, DBCMlpEncoder, LatentHead
+from sb3_dbc.common.torch_layers import LatentHead, MlpEncoder, PixelEncoder
 from sb3_dbc.objectives import BisimulationObjective
 
 pytestmark = pytest.mark.usefixtures("single_thread")
@@ -203,9 +203,9 @@ def test_max_norm_projects_only_latents_outside_the_ball():
 
 def test_encoders_pass_the_bounds_to_every_head():
     image = spaces.Box(0, 255, (3, 16, 16), np.uint8)
-    encoder = DBCEncoder(image, features_dim=6, max_norm=1.5)
+    encoder = PixelEncoder(image, features_dim=6, max_norm=1.5)
     assert encoder.make_head()[-1].radius == 1.5
-    mlp = DBCMlpEncoder(spaces.Box(-1, 1, (4,), np.float32), features_dim=6, latent_radius=2.0)
+    mlp = MlpEncoder(spaces.Box(-1, 1, (4,), np.float32), features_dim=6, latent_radius=2.0)
     assert th.allclose(mlp(th.randn(3, 4)).norm(dim=1), th.full((3,), 2.0), atol=1e-5)
 
 

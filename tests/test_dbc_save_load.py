@@ -12,7 +12,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 
 from sb3_dbc import DBCSAC, EncoderSAC, ObjectiveSAC, ReconstructionSAC, freeze_encoder
-from sb3_dbc.objective_sac import DBCPolicy
+from sb3_dbc.objective_sac import ObjectiveSACPolicy
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -119,7 +119,7 @@ def test_policy_alone_round_trip(tmp_path):
     model.learn(40)
     obs = observations(TinyImageEnv())
     model.policy.save(tmp_path / "policy.pt")
-    policy = DBCPolicy.load(tmp_path / "policy.pt")
+    policy = ObjectiveSACPolicy.load(tmp_path / "policy.pt")
     np.testing.assert_array_equal(policy.predict(obs, deterministic=True)[0], model.predict(obs, deterministic=True)[0])
     assert_same(model.policy.state_dict(), policy.state_dict())
 

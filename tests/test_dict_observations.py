@@ -13,7 +13,7 @@ from torch import nn
 
 from sb3_dbc import DBCSAC, DictFrameStackReplayBuffer, EncoderSAC, ReconstructionSAC, make_dmc_env
 from sb3_dbc.common.precision import bf16_supported
-from sb3_dbc.common.torch_layers import DBCMultiInputEncoder
+from sb3_dbc.common.torch_layers import MultiInputEncoder
 from sb3_dbc.objective_sac import MultiInputPolicy
 
 pytestmark = pytest.mark.usefixtures("single_thread")
@@ -47,7 +47,7 @@ def random_batch(space: spaces.Dict, n: int = 2) -> dict[str, th.Tensor]:
 
 def test_encoder_concatenates_conv_features_and_vectors():
     space = spaces.Dict({"pixels": PIXELS, "state": STATE})
-    encoder = DBCMultiInputEncoder(space, features_dim=8, num_filters=4)
+    encoder = MultiInputEncoder(space, features_dim=8, num_filters=4)
     assert encoder.image_keys == ["pixels"] and encoder.vector_keys == ["state"]
     conv_dim = 4 * 5 * 5  # 24 -> 11 -> 9 -> 7 -> 5
     assert encoder.trunk_dim == conv_dim + 3
@@ -59,7 +59,7 @@ def test_encoder_concatenates_conv_features_and_vectors():
 
 def test_several_image_keys_each_get_a_conv_trunk():
     space = spaces.Dict({"front": PIXELS, "side": spaces.Box(0, 255, (3, 32, 32), np.uint8), "joints": STATE})
-    encoder = DBCMultiInputEncoder(space, features_dim=8, num_filters=4)
+    encoder = MultiInputEncoder(space, features_dim=8, num_filters=4)
     assert encoder.image_keys == ["front", "side"] and encoder.vector_keys == ["joints"]
     assert encoder.trunk.image_trunks["front"] is not encoder.trunk.image_trunks["side"]
     assert encoder.trunk_dim == 4 * 5 * 5 + 4 * 9 * 9 + 3
@@ -68,12 +68,12 @@ def test_several_image_keys_each_get_a_conv_trunk():
 
 def test_encoder_refusals_name_the_key():
     with pytest.raises(ValueError, match="needs a Dict observation space.*use 'CnnPolicy' for images"):
-        DBCMultiInputEncoder(PIXELS)
+        MultiInputEncoder(PIXELS)
     with pytest.raises(ValueError, match=r"observation key 'mode' is Discrete\(3\); accepted: Box sub-spaces only"):
-        DBCMultiInputEncoder(spaces.Dict({"pixels": PIXELS, "mode": spaces.Discrete(3)}))
+        MultiInputEncoder(spaces.Dict({"pixels": PIXELS, "mode": spaces.Discrete(3)}))
     tiny = spaces.Box(0, 255, (3, 8, 8), np.uint8)
     with pytest.raises(ValueError, match="observation key 'pixels'.*8x8 are too small for 4 conv layers"):
-        DBCMultiInputEncoder(spaces.Dict({"pixels": tiny, "state": STATE}))
+        MultiInputEncoder(spaces.Dict({"pixels": tiny, "state": STATE}))
 
 
 # --- Training, saving ------------------------------------------------------------------------------------------
@@ -83,7 +83,7 @@ def test_encoder_refusals_name_the_key():
 def test_learns_on_a_dict_env_with_dict_replay(algo):
     model = algo("MultiInputPolicy", TinyDictEnv(), **tiny_dbc_kwargs())
     assert isinstance(model.policy, MultiInputPolicy)
-    assert isinstance(model.policy.encoder, DBCMultiInputEncoder)
+    assert isinstance(model.policy.encoder, MultiInputEncoder)
     assert isinstance(model.replay_buffer, DictReplayBuffer)
     model.learn(40)
     assert model._n_updates == 8

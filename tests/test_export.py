@@ -36,7 +36,7 @@ from sb3_dbc.cli import main
 from sb3_dbc.common.checks import ArgumentTypeError
 from sb3_dbc.common.precision import bf16_supported
 from sb3_dbc.envs.dmc import make_dmc_env
-from sb3_dbc.objective_sac import DBCPolicy, MlpPolicy, MultiInputPolicy
+from sb3_dbc.objective_sac import MlpPolicy, MultiInputPolicy, ObjectiveSACPolicy
 from sb3_dbc.sharing import (
     ExportError,
     UnusualImportsError,
@@ -356,7 +356,7 @@ class _Swish(nn.SiLU):
 
 def test_the_allow_list_holds_every_method_and_policy_and_nothing_else_by_default():
     classes = set(allowed_classes().values())
-    assert {ObjectiveSAC, DBCSAC, *BASELINES.values(), DBCPolicy, MlpPolicy, MultiInputPolicy} <= classes
+    assert {ObjectiveSAC, DBCSAC, *BASELINES.values(), ObjectiveSACPolicy, MlpPolicy, MultiInputPolicy} <= classes
     assert SAC not in classes and _Swish not in classes and _Swish in allowed_classes([_Swish]).values()
     with pytest.raises(ExportError, match="extra_classes must hold classes, got 'x.Y'"):
         allowed_classes(["x.Y"])
@@ -415,7 +415,9 @@ def test_a_class_outside_the_allow_list_is_never_imported(copy_of, tmp_path, mon
     monkeypatch.syspath_prepend(str(tmp_path))
     _edit_config(copy_of, lambda config: config["policy"].update({"class": "evil_pkg.Evil"}))
     _refused(copy_of, r"policy\['class'\] names the class 'evil_pkg.Evil', which is not on the allow-list", tmp_path)
-    _edit_config(copy_of, lambda config: config["policy"].update({"class": "sb3_dbc.objective_sac.policies.DBCPolicy"}))
+    _edit_config(
+        copy_of, lambda config: config["policy"].update({"class": "sb3_dbc.objective_sac.policies.ObjectiveSACPolicy"})
+    )
     _edit_config(copy_of, lambda config: config["policy"]["kwargs"].update({"activation_fn": {"__class__": "os.system"}}))
     _refused(copy_of, r"policy\['kwargs'\]\['activation_fn'\] names the class 'os.system'", tmp_path)
     assert not marker.exists() and "evil_pkg" not in sys.modules
@@ -423,8 +425,12 @@ def test_a_class_outside_the_allow_list_is_never_imported(copy_of, tmp_path, mon
     _refused(copy_of, "names the class 'sb3_dbc.DBCSAC'", tmp_path)  # a name other than the class's own module path
     relu = {"__class__": "torch.nn.modules.activation.ReLU"}
     _edit_config(copy_of, lambda config: config["policy"]["kwargs"].update({"activation_fn": relu}))
-    _edit_config(copy_of, lambda config: config["algorithm"].update({"class": "sb3_dbc.objective_sac.policies.DBCPolicy"}))
-    with pytest.raises(ExportError, match=r"algorithm\['class'\] is sb3_dbc.objective_sac.policies.DBCPolicy, which is not a"):
+    _edit_config(
+        copy_of, lambda config: config["algorithm"].update({"class": "sb3_dbc.objective_sac.policies.ObjectiveSACPolicy"})
+    )
+    with pytest.raises(
+        ExportError, match=r"algorithm\['class'\] is sb3_dbc.objective_sac.policies.ObjectiveSACPolicy, which is not a"
+    ):
         DBCSAC.from_exported(copy_of, TinyImageEnv(size=24))
 
 
@@ -444,7 +450,8 @@ def test_tensors_that_do_not_match_the_config_are_refused(copy_of, tmp_path):
     _edit_config(copy_of, other_policy)
     _refused(
         copy_of,
-        r"holds actor.latent_pi.0.bias as float32 \[32\], the DBCPolicy that config.json describes needs float32 \[16\]",
+        r"holds actor.latent_pi.0.bias as float32 \[32\], the ObjectiveSACPolicy that config.json describes needs "
+        r"float32 \[16\]",
         tmp_path,
     )
 
@@ -454,7 +461,9 @@ def test_tensors_that_do_not_match_the_config_are_refused(copy_of, tmp_path):
 
     _edit_config(copy_of, dropped)
     _refused(
-        copy_of, r"model.safetensors lacks \d+ tensors of the DBCPolicy that config.json describes \(e.g. critic.qf2", tmp_path
+        copy_of,
+        r"model.safetensors lacks \d+ tensors of the ObjectiveSACPolicy that config.json describes \(e.g. critic.qf2",
+        tmp_path,
     )
 
 
@@ -638,7 +647,7 @@ def test_inspect_zip_reports_a_crafted_zip_and_runs_nothing(exported, tmp_path, 
     usual = inspect_zip(tmp_path / "model.zip")
     assert not usual.unusual and not usual.errors
     assert {"data['policy_class']", "policy.pth/data.pkl"} <= {item.entry for item in usual.imports}
-    assert any(item.qualified_name == "sb3_dbc.objective_sac.policies.DBCPolicy" for item in usual.imports)
+    assert any(item.qualified_name == "sb3_dbc.objective_sac.policies.ObjectiveSACPolicy" for item in usual.imports)
     assert "Only the imports SB3 and sb3-dbc zips hold" in str(usual)
 
     marker = tmp_path / "pwned"
@@ -1130,3 +1139,29 @@ def test_loading_on_a_device_that_is_not_there_warns_naming_both(exported, monke
     with pytest.warns(UserWarning, match=r"device='cuda' was asked for, but CUDA is not available .*using cpu instead"):
         policy = load_policy(exported[1], device="cuda")
     assert next(policy.parameters()).device.type == "cpu"
+
+
+def test_a_folder_exported_before_the_renames_still_loads(exported, copy_of):
+    """Folders exported before 0.1.0 name the policy and encoder by their old paths (DBCPolicy, DBCEncoder)."""
+    _, _, observations = exported
+    expected = load_policy(copy_of).predict(observations, deterministic=True)[0]
+
+    def old_names(config):
+        config["policy"]["class"] = "sb3_dbc.objective_sac.policies.DBCPolicy"
+        config["policy"]["kwargs"]["features_extractor_class"] = {"__class__": "sb3_dbc.common.torch_layers.DBCEncoder"}
+
+    _edit_config(copy_of, old_names)
+    policy = load_policy(copy_of)
+    assert type(policy).__name__ == "ObjectiveSACPolicy" and type(policy.encoder).__name__ == "PixelEncoder"
+    np.testing.assert_array_equal(policy.predict(observations, deterministic=True)[0], expected)
+
+
+def test_the_old_class_names_are_aliases():
+    import sb3_dbc
+    from sb3_dbc.common import torch_layers
+    from sb3_dbc.objective_sac import policies
+
+    assert sb3_dbc.DBCEncoder is torch_layers.DBCEncoder is torch_layers.PixelEncoder
+    assert torch_layers.DBCMlpEncoder is torch_layers.MlpEncoder
+    assert torch_layers.DBCMultiInputEncoder is torch_layers.MultiInputEncoder
+    assert policies.DBCPolicy is policies.ObjectiveSACPolicy and policies.DBCActor is policies.ObjectiveSACActor

@@ -127,7 +127,7 @@ def test_dbc_encoder_takes_the_observation():
 
     env = small_env()
     obs, _ = env.reset()
-    encoder = sb3_dbc.DBCEncoder(env.observation_space, features_dim=8)
+    encoder = sb3_dbc.PixelEncoder(env.observation_space, features_dim=8)
     features = encoder(th.as_tensor(obs[None]).float() / 255.0)
     assert features.shape == (1, 8)
     env.close()

@@ -348,5 +348,5 @@ def test_hf_hub_offline_and_hf_hub_cache_as_huggingface_hub_reads_them(hub_folde
     done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
-    assert lines[0] == "DBCPolicy"
+    assert lines[0] == "ObjectiveSACPolicy"
     assert lines[1].startswith(f"hf://sb3-dbc-tests/missing is not in the Hugging Face cache ({cache}) and HF_HUB_OFFLINE=1")

@@ -12,7 +12,7 @@ import pytest  # noqa: E402
 from dm_control import suite  # noqa: E402
 from stable_baselines3 import SAC  # noqa: E402
 
-from sb3_dbc import DBCEncoder, make_dmc_env  # noqa: E402
+from sb3_dbc import PixelEncoder, make_dmc_env  # noqa: E402
 from sb3_dbc.analysis import (  # noqa: E402
     get_physics_state,
     invariance_score,
@@ -505,7 +505,7 @@ def test_invariance_score_along_each_axis():
             seed=0,
             policy_kwargs={
                 "net_arch": [8],
-                "features_extractor_class": DBCEncoder,
+                "features_extractor_class": PixelEncoder,
                 "features_extractor_kwargs": {"features_dim": 8, "num_filters": 8, "num_layers": 2},
             },
         )

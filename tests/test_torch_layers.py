@@ -10,8 +10,8 @@ from gymnasium import spaces
 from stable_baselines3 import A2C, PPO, SAC, TD3
 from torch import nn
 
-from sb3_dbc import DBCSAC, DBCEncoder
-from sb3_dbc.common.torch_layers import DBCMlpEncoder, DBCMultiInputEncoder, orthogonal_init
+from sb3_dbc import DBCSAC, PixelEncoder
+from sb3_dbc.common.torch_layers import MlpEncoder, MultiInputEncoder, orthogonal_init
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -23,7 +23,7 @@ def image_space(channels: int = 9, size: int = 84) -> spaces.Box:
 @pytest.mark.parametrize(("size", "side"), [(84, 35), (64, 25), (32, 9)])
 def test_pixel_encoder_flatten_size_follows_the_input(size, side):
     # 84 -> 41 -> 39 -> 37 -> 35 (the authors' 39200 = 32 * 35 * 35); other sizes are computed, not looked up.
-    encoder = DBCEncoder(image_space(size=size))
+    encoder = PixelEncoder(image_space(size=size))
     assert encoder.trunk_dim == 32 * side * side
     assert encoder.features_dim == 50
     z = encoder(th.rand(2, 9, size, size))
@@ -33,7 +33,7 @@ def test_pixel_encoder_flatten_size_follows_the_input(size, side):
 
 
 def test_pixel_encoder_options():
-    encoder = DBCEncoder(image_space(channels=3, size=40), features_dim=16, num_filters=8, num_layers=2, use_tanh=True)
+    encoder = PixelEncoder(image_space(channels=3, size=40), features_dim=16, num_filters=8, num_layers=2, use_tanh=True)
     assert isinstance(encoder.head[-1], nn.Tanh)
     z = encoder(th.rand(4, 3, 40, 40) * 50)
     assert z.shape == (4, 16) and z.abs().max() <= 1.0
@@ -43,8 +43,8 @@ def test_pixel_encoder_options():
 
 def test_channels_last_layout_does_not_change_the_values():
     th.manual_seed(0)
-    fast = DBCEncoder(image_space(size=36), channels_last=True)
-    plain = DBCEncoder(image_space(size=36), channels_last=False)
+    fast = PixelEncoder(image_space(size=36), channels_last=True)
+    plain = PixelEncoder(image_space(size=36), channels_last=False)
     plain.load_state_dict(fast.state_dict())
     x = th.rand(3, 9, 36, 36)
     assert th.allclose(fast(x), plain(x), atol=1e-5)
@@ -52,29 +52,29 @@ def test_channels_last_layout_does_not_change_the_values():
 
 def test_encoder_errors():
     with pytest.raises(ValueError, match="needs channel-first image observations.*Use 'MlpPolicy'"):
-        DBCEncoder(spaces.Box(-1, 1, (5,), np.float32))
+        PixelEncoder(spaces.Box(-1, 1, (5,), np.float32))
     with pytest.raises(ValueError, match="needs channel-first image observations"):
-        DBCEncoder(spaces.Box(0, 1, (9, 32, 32), np.float32))  # float images need normalized_image=True
-    DBCEncoder(spaces.Box(0, 1, (9, 32, 32), np.float32), normalized_image=True)
+        PixelEncoder(spaces.Box(0, 1, (9, 32, 32), np.float32))  # float images need normalized_image=True
+    PixelEncoder(spaces.Box(0, 1, (9, 32, 32), np.float32), normalized_image=True)
     with pytest.raises(ValueError, match="too small for 4 conv layers"):
-        DBCEncoder(image_space(size=14))
-    DBCEncoder(image_space(size=15))  # the smallest size that 4 layers accept
+        PixelEncoder(image_space(size=14))
+    PixelEncoder(image_space(size=15))  # the smallest size that 4 layers accept
     with pytest.raises(ValueError, match="features_dim must be an integer >= 1"):
-        DBCEncoder(image_space(size=32), features_dim=0)
+        PixelEncoder(image_space(size=32), features_dim=0)
     with pytest.raises(ValueError, match="needs a Box observation space"):
-        DBCMlpEncoder(spaces.Discrete(3))
+        MlpEncoder(spaces.Discrete(3))
 
 
 def test_state_encoder():
     space = spaces.Box(-np.inf, np.inf, (5,), np.float32)
-    encoder = DBCMlpEncoder(space, features_dim=50, hidden_sizes=(64, 32))
+    encoder = MlpEncoder(space, features_dim=50, hidden_sizes=(64, 32))
     assert encoder.trunk_dim == 32
     z = encoder(th.randn(7, 5) * 100)
     assert z.shape == (7, 50)
     # Bounded by default: the authors' per-coordinate bisimulation target makes an unbounded state latent explode.
     assert isinstance(encoder.head[-1], nn.Tanh) and z.abs().max() <= 1.0
-    assert not isinstance(DBCMlpEncoder(space, use_tanh=False).head[-1], nn.Tanh)
-    flat = DBCMlpEncoder(space)  # default: the flattened state is the trunk
+    assert not isinstance(MlpEncoder(space, use_tanh=False).head[-1], nn.Tanh)
+    flat = MlpEncoder(space)  # default: the flattened state is the trunk
     assert flat.trunk_dim == 5 and not list(flat.trunk.parameters())
 
 
@@ -117,7 +117,7 @@ def test_orthogonal_init_with_drq_conv_kernels():
 def test_every_sb3_algorithm_can_use_the_dbc_encoder(algo, channels_last):
     # PPO and A2C initialise their extractors with nn.init.orthogonal_, which views each conv kernel as a matrix.
     policy_kwargs = dict(
-        features_extractor_class=DBCEncoder,
+        features_extractor_class=PixelEncoder,
         features_extractor_kwargs=dict(features_dim=8, channels_last=channels_last),
         net_arch=[16],
     )
@@ -127,7 +127,7 @@ def test_every_sb3_algorithm_can_use_the_dbc_encoder(algo, channels_last):
         extra = dict(buffer_size=200, learning_starts=20, batch_size=8)
     model = algo("CnnPolicy", image_env(), policy_kwargs=policy_kwargs, seed=0, **extra)
     encoder = model.policy.features_extractor if algo in (PPO, A2C) else model.actor.features_extractor
-    assert isinstance(encoder, DBCEncoder)
+    assert isinstance(encoder, PixelEncoder)
     before = [p.detach().clone() for p in encoder.parameters()]
     model.learn(40)
     after = list(encoder.parameters())
@@ -143,7 +143,7 @@ def test_multi_input_encoder_accepts_sb3s_cnn_output_dim():
     per image key after its conv maps, before the vector keys join."""
     space = spaces.Dict({"front": image_space(3, 24), "side": image_space(3, 24), "joints": spaces.Box(-1, 1, (3,))})
     conv_dim = 4 * 5 * 5  # 24 -> 11 -> 9 -> 7 -> 5
-    encoder = DBCMultiInputEncoder(space, features_dim=8, num_filters=4, cnn_output_dim=16)
+    encoder = MultiInputEncoder(space, features_dim=8, num_filters=4, cnn_output_dim=16)
     assert encoder.trunk_dim == 16 + 16 + 3
     for key in ("front", "side"):
         linear, relu = encoder.trunk.projections[key]
@@ -155,10 +155,10 @@ def test_multi_input_encoder_accepts_sb3s_cnn_output_dim():
     assert th.equal(h[:, 32:], obs["joints"])
     assert encoder(obs).shape == (2, 8)
     # Left out: no projection, and the state dict a saved model holds stays what it was.
-    plain = DBCMultiInputEncoder(space, features_dim=8, num_filters=4)
+    plain = MultiInputEncoder(space, features_dim=8, num_filters=4)
     assert plain.trunk_dim == 2 * conv_dim + 3 and not any("projections" in name for name in plain.state_dict())
     with pytest.raises(ValueError, match=r"cnn_output_dim must be an integer >= 1 \(or None: no projection\), got 0"):
-        DBCMultiInputEncoder(space, cnn_output_dim=0)
+        MultiInputEncoder(space, cnn_output_dim=0)
 
 
 def test_multi_input_policy_trains_and_reloads_with_cnn_output_dim(tmp_path):
@@ -177,9 +177,9 @@ def test_multi_input_policy_trains_and_reloads_with_cnn_output_dim(tmp_path):
 def test_use_tanh_defaults_follow_one_rule():
     """Conv encoders follow the authors' code (no tanh); the state encoder ends with tanh (see the module docs)."""
     dict_space = spaces.Dict({"pixels": image_space(9, 24), "state": spaces.Box(-1, 1, (3,))})
-    assert not isinstance(DBCEncoder(image_space(size=24)).head[-1], nn.Tanh)
-    assert not isinstance(DBCMultiInputEncoder(dict_space).head[-1], nn.Tanh)
-    assert isinstance(DBCMlpEncoder(spaces.Box(-1, 1, (3,))).head[-1], nn.Tanh)
+    assert not isinstance(PixelEncoder(image_space(size=24)).head[-1], nn.Tanh)
+    assert not isinstance(MultiInputEncoder(dict_space).head[-1], nn.Tanh)
+    assert isinstance(MlpEncoder(spaces.Box(-1, 1, (3,))).head[-1], nn.Tanh)
 
 
 def test_mlp_policy_on_images_warns_and_points_to_cnn_policy():

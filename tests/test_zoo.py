@@ -399,7 +399,7 @@ def test_config_entries_build_with_rl_zoo3_evaluation_rules(config_name, algo, e
         assert getattr(model, option) == getattr(model.policy.aux_objective, in_objective) == value, option
     if algo == "sac":
         assert isinstance(model.replay_buffer, sb3_dbc.FrameStackReplayBuffer)
-        assert isinstance(model.policy.critic.features_extractor, sb3_dbc.DBCEncoder)
+        assert isinstance(model.policy.critic.features_extractor, sb3_dbc.PixelEncoder)
     env.close()
 
 

@@ -3,7 +3,7 @@
 #   sb3-dbc train --algo sac --env sb3_dbc/cheetah-run-video-v0 -conf zoo_configs/sac.yml --seed 1
 #
 # What differs from DBCSAC is the representation learning: no bisimulation, transition or reward loss.
-# Encoder: sb3_dbc.DBCEncoder (the DBC/SAC-AE conv encoder, 50-d latent with LayerNorm) as SB3's features extractor,
+# Encoder: sb3_dbc.PixelEncoder (the DBC/SAC-AE conv encoder, 50-d latent with LayerNorm) as SB3's features extractor,
 # named inside the policy_kwargs string with __import__ (rl_zoo3 evaluates these strings with only nn, th, np in
 # scope, and Python's builtins). SB3 SAC gives the actor and the critic separate encoders
 # (share_features_extractor=False), each trained by its own loss. DBC's agent (and SAC-AE's) instead shares one
@@ -29,7 +29,7 @@ sb3_dbc/cartpole-swingup-v0: &sac
   ent_coef: auto_0.1
   target_update_interval: 2
   replay_buffer_class: "__import__('sb3_dbc').FrameStackReplayBuffer"
-  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_class=__import__('sb3_dbc').DBCEncoder,
+  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_class=__import__('sb3_dbc').PixelEncoder,
     features_extractor_kwargs=dict(features_dim=50), share_features_extractor=False)"
   env_kwargs:
     image_size: 84

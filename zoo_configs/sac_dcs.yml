@@ -21,7 +21,7 @@ sb3_dbc/cartpole-swingup-dcs_easy-v0: &sac_dcs
   ent_coef: auto_0.1
   target_update_interval: 2
   replay_buffer_class: "__import__('sb3_dbc').FrameStackReplayBuffer"
-  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_class=__import__('sb3_dbc').DBCEncoder,
+  policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_class=__import__('sb3_dbc').PixelEncoder,
     features_extractor_kwargs=dict(features_dim=50), share_features_extractor=False)"
   env_kwargs:
     image_size: 84

@@ -4,7 +4,7 @@ from typing import Any
 
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objective_sac import ObjectiveSAC, ObjectiveSACPolicy
 from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import CastroBisimObjective
 
@@ -34,7 +34,7 @@ class CastroBisimSAC(ObjectiveSAC):
 
     def __init__(
         self,
-        policy: str | type[DBCPolicy],
+        policy: str | type[ObjectiveSACPolicy],
         env: GymEnv | str,
         *args: Any,
         psi_hidden: int = 729,

@@ -9,7 +9,7 @@ class EncoderSAC(ObjectiveSAC):
 
     Same encoder, actor/critic routing (the actor reads detached conv features), optimizers and schedule as
     :class:`~sb3_dbc.DBCSAC`, with :class:`~sb3_dbc.objectives.NoAuxiliaryObjective`: each update is one critic step
-    (and the actor and target steps). Unlike SB3's SAC with ``DBCEncoder``, the actor and critic share one conv
+    (and the actor and target steps). Unlike SB3's SAC with ``PixelEncoder``, the actor and critic share one conv
     trunk. ``update_order="fused"`` (default) skips all auxiliary work; ``"sequential"`` still re-encodes the batch
     after the critic step for the actor, as DBC's sequential order does. The encoder and objective optimizer
     arguments (``encoder_lr``, ``dynamics_*``...) are refused: nothing would use them.

@@ -4,9 +4,9 @@ Encoders are split into a ``trunk`` (the convolutions, for pixels) and a ``head`
 tanh). DBC shares one trunk between the critic and the actor but gives each its own head, and the actor only
 sees the trunk output detached; the split lets the algorithm run the trunk once per batch and reuse it.
 
-One rule sets the default of ``use_tanh``: an encoder with a conv trunk (:class:`DBCEncoder`,
-:class:`DBCMultiInputEncoder`) follows the authors' code, which has no tanh (the paper's text has one), and every
-published pixel result here ran that way; :class:`DBCMlpEncoder`, for which the authors' code has nothing to
+One rule sets the default of ``use_tanh``: an encoder with a conv trunk (:class:`PixelEncoder`,
+:class:`MultiInputEncoder`) follows the authors' code, which has no tanh (the paper's text has one), and every
+published pixel result here ran that way; :class:`MlpEncoder`, for which the authors' code has nothing to
 follow, ends with tanh because the latent grew without bound without it (measured, see its docstring).
 """
 
@@ -24,9 +24,9 @@ from sb3_dbc.common.checks import check_choice, check_int, check_number
 
 __all__ = [
     "CONV_INITS",
-    "DBCEncoder",
-    "DBCMlpEncoder",
-    "DBCMultiInputEncoder",
+    "PixelEncoder",
+    "MlpEncoder",
+    "MultiInputEncoder",
     "DetachedTrunkExtractor",
     "LatentHead",
     "SplitFeaturesExtractor",
@@ -201,7 +201,7 @@ def _check_image_side(shape: tuple[int, ...], num_layers: int, who: str) -> None
         )
 
 
-class DBCEncoder(SplitFeaturesExtractor):
+class PixelEncoder(SplitFeaturesExtractor):
     """The DBC pixel encoder (the SAC-AE / DBC convolutional encoder) as an SB3 features extractor.
 
     Trunk: Conv(C -> 32, 3x3, stride 2) and 3 x Conv(32 -> 32, 3x3, stride 1), ReLU after each (on 9x84x84
@@ -237,14 +237,14 @@ class DBCEncoder(SplitFeaturesExtractor):
             observation_space, check_channels=False, normalized_image=normalized_image
         ):
             raise ValueError(
-                "DBCEncoder (the 'CnnPolicy' encoder) needs channel-first image observations: a Box of shape "
+                "PixelEncoder (the 'CnnPolicy' encoder) needs channel-first image observations: a Box of shape "
                 f"(channels, height, width), dtype uint8, values in [0, 255]; got {observation_space}. "
                 "Use 'MlpPolicy' for state vectors, or pass normalize_images=False for already-scaled float images."
             )
         check_int("num_filters", num_filters, 1)
         check_int("num_layers", num_layers, 1)
         latent_radius, max_norm = check_latent_bounds(latent_radius, max_norm)
-        _check_image_side(observation_space.shape, num_layers, "DBCEncoder")
+        _check_image_side(observation_space.shape, num_layers, "PixelEncoder")
         n_channels = observation_space.shape[0]
         super().__init__(observation_space, features_dim)
         self.use_tanh = use_tanh
@@ -258,8 +258,8 @@ class DBCEncoder(SplitFeaturesExtractor):
         return LatentHead(self.trunk_dim, self.features_dim, self.use_tanh, self.latent_radius, self.max_norm)
 
 
-class DBCMlpEncoder(SplitFeaturesExtractor):
-    """State-vector encoder to the same latent as :class:`DBCEncoder` ('MlpPolicy').
+class MlpEncoder(SplitFeaturesExtractor):
+    """State-vector encoder to the same latent as :class:`PixelEncoder` ('MlpPolicy').
 
     Trunk: flatten, then Linear -> ReLU for each entry of ``hidden_sizes`` (shared by critic and actor, like
     the conv trunk); by default no hidden layer, so the trunk is the flattened state itself. Head: Linear ->
@@ -296,11 +296,11 @@ class DBCMlpEncoder(SplitFeaturesExtractor):
         max_norm: float | None = None,
     ) -> None:
         if not isinstance(observation_space, spaces.Box):
-            raise ValueError(f"DBCMlpEncoder needs a Box observation space, got {observation_space}")
+            raise ValueError(f"MlpEncoder needs a Box observation space, got {observation_space}")
         if is_image_space(observation_space, check_channels=False):
             # SB3 flattens images under MlpPolicy without a word; a 9x32x32 stack becomes a 9216-wide Linear input.
             warnings.warn(
-                f"DBCMlpEncoder (the 'MlpPolicy' encoder) got image observations of shape {observation_space.shape} "
+                f"MlpEncoder (the 'MlpPolicy' encoder) got image observations of shape {observation_space.shape} "
                 f"and flattens their {get_flattened_obs_dim(observation_space)} pixels into a Linear layer; use "
                 "'CnnPolicy' for images (the DBC conv encoder)",
                 UserWarning,
@@ -337,16 +337,16 @@ def split_dict_keys(observation_space: spaces.Dict, normalized_image: bool = Fal
     """
     if not isinstance(observation_space, spaces.Dict):
         raise ValueError(
-            f"DBCMultiInputEncoder (the 'MultiInputPolicy' encoder) needs a Dict observation space, got "
+            f"MultiInputEncoder (the 'MultiInputPolicy' encoder) needs a Dict observation space, got "
             f"{observation_space}; use 'CnnPolicy' for images or 'MlpPolicy' for state vectors"
         )
     if not observation_space.spaces:
-        raise ValueError("DBCMultiInputEncoder needs a Dict observation space with at least one key, got an empty Dict")
+        raise ValueError("MultiInputEncoder needs a Dict observation space with at least one key, got an empty Dict")
     image_keys, vector_keys = [], []
     for key, subspace in observation_space.spaces.items():
         if not isinstance(subspace, spaces.Box):
             raise ValueError(
-                f"DBCMultiInputEncoder: observation key {key!r} is {subspace}; accepted: Box sub-spaces only (images "
+                f"MultiInputEncoder: observation key {key!r} is {subspace}; accepted: Box sub-spaces only (images "
                 "of shape (channels, height, width) in uint8, or vectors)"
             )
         if is_image_space(subspace, check_channels=False, normalized_image=normalized_image):
@@ -387,10 +387,10 @@ class _MultiInputTrunk(nn.Module):
         return th.cat(parts, dim=1)
 
 
-class DBCMultiInputEncoder(SplitFeaturesExtractor):
+class MultiInputEncoder(SplitFeaturesExtractor):
     """The DBC encoder for Dict observations, e.g. camera images plus joint readings ('MultiInputPolicy').
 
-    Trunk: :class:`DBCEncoder`'s conv trunk on each image key (its own convs per key; several image keys have their
+    Trunk: :class:`PixelEncoder`'s conv trunk on each image key (its own convs per key; several image keys have their
     outputs concatenated), then every vector key flattened and concatenated to it (in the space's key order). Head:
     one Linear -> LayerNorm [-> tanh] on the whole trunk output, so images and vectors make one latent. As for
     images, the critic's head and the trunk are the encoder that the TD loss and the objective train; the actor gets
@@ -399,10 +399,10 @@ class DBCMultiInputEncoder(SplitFeaturesExtractor):
     ``cnn_output_dim`` is SB3's ``CombinedExtractor`` argument with its meaning, the output size of each image key's
     CNN: each key's flattened conv maps go through their own Linear -> ReLU to that size (as SB3's ``NatureCNN``
     ends) before they join the vector keys. Left out (``None``), the conv maps join the head directly, as in
-    :class:`DBCEncoder`; SB3's own default is 256.
+    :class:`PixelEncoder`; SB3's own default is 256.
 
-    ``use_tanh`` defaults to False, as :class:`DBCEncoder` (the authors' code): this is the conv encoder with vectors
-    joined. For a Dict of vectors only (no image key), :class:`DBCMlpEncoder`'s reason for a tanh applies: pass
+    ``use_tanh`` defaults to False, as :class:`PixelEncoder` (the authors' code): this is the conv encoder with vectors
+    joined. For a Dict of vectors only (no image key), :class:`MlpEncoder`'s reason for a tanh applies: pass
     ``use_tanh=True``.
 
     :param observation_space: a Dict of Box spaces: channel-first images (uint8 in [0, 255] unless
@@ -410,7 +410,7 @@ class DBCMultiInputEncoder(SplitFeaturesExtractor):
     :param features_dim: latent size
     :param num_filters: channels of every conv layer
     :param num_layers: number of conv layers per image key
-    :param use_tanh: end with tanh (default False, as :class:`DBCEncoder`: the authors' code; see above)
+    :param use_tanh: end with tanh (default False, as :class:`PixelEncoder`: the authors' code; see above)
     :param channels_last: run the convolutions in channels-last memory layout (same math; faster on CPU)
     :param normalized_image: the images are already scaled floats: any 3-d Box is an image key
     :param latent_radius: rescale every latent to this L2 norm (``None``: off; see :class:`LatentHead`)
@@ -446,7 +446,7 @@ class DBCMultiInputEncoder(SplitFeaturesExtractor):
         trunks, projections = {}, {}
         for key in image_keys:
             shape = observation_space[key].shape  # type: ignore[index]
-            _check_image_side(shape, num_layers, f"DBCMultiInputEncoder, observation key {key!r}")
+            _check_image_side(shape, num_layers, f"MultiInputEncoder, observation key {key!r}")
             trunks[key] = _ConvTrunk(shape[0], num_filters, num_layers, channels_last)
             if cnn_output_dim is not None:
                 with th.no_grad():
@@ -520,3 +520,10 @@ def orthogonal_init(module: nn.Module, conv_init: str = "delta_orthogonal") -> N
                 module.weight[:, :, mid, mid] = centre
             if module.bias is not None:
                 module.bias.zero_()
+
+
+# The encoders' names before 0.1.0 (they serve every method, not DBC's only): code, YAML files and zips that name
+# them still work.
+DBCEncoder = PixelEncoder
+DBCMlpEncoder = MlpEncoder
+DBCMultiInputEncoder = MultiInputEncoder

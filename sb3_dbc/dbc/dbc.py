@@ -5,7 +5,7 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.common.checks import check_number
-from sb3_dbc.objective_sac import DBCPolicy, ObjectiveSAC
+from sb3_dbc.objective_sac import ObjectiveSAC, ObjectiveSACPolicy
 from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import BisimulationObjective
 
@@ -26,14 +26,14 @@ class DBCSAC(ObjectiveSAC):
     https://arxiv.org/abs/2110.14096; their code: github.com/metekemertas/RobustBisimulation) is three additions:
     (i) a norm constraint on the representation itself, every encoder latent (critic, actor, target) projected onto
     the L2 ball of radius ``0.5 * c_R / (1 - c_T)`` (50 at ``gamma = 0.99``): the encoder option
-    ``policy_kwargs={"features_extractor_kwargs": {"max_norm": 50.0}}`` (:class:`~sb3_dbc.DBCEncoder`); (ii) an
+    ``policy_kwargs={"features_extractor_kwargs": {"max_norm": 50.0}}`` (:class:`~sb3_dbc.PixelEncoder`); (ii) an
     intrinsic reward, the dynamics model's prediction error: ``intrinsic_reward_coef`` (here added to the rewards of
     the bisimulation target only; their code adds it, clipped, to the replayed rewards, so the critic sees it too);
     (iii) an inverse-dynamics regulariser on the latent: ``inverse_dynamics_coef``. ``zoo_configs/
     dbcsac_robust_published.yml`` sets all three with their values. ``latent_max_norm`` is not their method: it
     projects the latents inside the bisimulation term only, and the critic reads them unbounded.
 
-    :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.DBCEncoder`), ``"MlpPolicy"`` (state vectors),
+    :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.PixelEncoder`), ``"MlpPolicy"`` (state vectors),
         ``"MultiInputPolicy"`` (Dict observations: images and vectors, e.g. pixels plus proprioception), or a class
     :param env: the environment (Box or Dict-of-Box observations, Box actions)
     :param args: SB3 :class:`~stable_baselines3.SAC`'s positional arguments after ``env``, in its order
@@ -70,7 +70,7 @@ class DBCSAC(ObjectiveSAC):
 
     def __init__(
         self,
-        policy: str | type[DBCPolicy],
+        policy: str | type[ObjectiveSACPolicy],
         env: GymEnv | str,
         *args: Any,
         bisim_coef: float = 0.5,

@@ -39,7 +39,7 @@ from sb3_dbc.objective_sac.arguments import (
 )
 from sb3_dbc.objective_sac.gradient_step import GradientStep
 from sb3_dbc.objective_sac.optimizers import build_optimizers, group_schedules, model_optimizers, saved_optimizer_states
-from sb3_dbc.objective_sac.policies import CnnPolicy, DBCActor, DBCPolicy, MlpPolicy, MultiInputPolicy
+from sb3_dbc.objective_sac.policies import CnnPolicy, MlpPolicy, MultiInputPolicy, ObjectiveSACActor, ObjectiveSACPolicy
 from sb3_dbc.objective_sac.saving import (
     CORRUPT_ERRORS,
     SAVED_CLASS_KEY,
@@ -91,7 +91,7 @@ class ObjectiveSAC(GradientStep, SAC):
     authors'), then this package's, keyword-only, in five groups: schedule, optimizer groups, compute, objective,
     augmentation.
 
-    :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.DBCEncoder`), ``"MlpPolicy"`` (state vectors),
+    :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.PixelEncoder`), ``"MlpPolicy"`` (state vectors),
         ``"MultiInputPolicy"`` (Dict observations: images and vectors, e.g. pixels plus proprioception), or a class
     :param env: the environment (Box or Dict-of-Box observations, Box actions)
     :param learning_rate: default learning rate of every network (float or schedule); as in SB3's SAC, a schedule
@@ -196,14 +196,14 @@ class ObjectiveSAC(GradientStep, SAC):
         "MlpPolicy": MlpPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
-    policy: DBCPolicy
-    actor: DBCActor
+    policy: ObjectiveSACPolicy
+    actor: ObjectiveSACActor
     #: The objective a subclass trains (``None``: the ``objective`` argument picks it).
     objective_class: ClassVar[type[AuxiliaryObjective] | None] = None
 
     def __init__(
         self,
-        policy: str | type[DBCPolicy],
+        policy: str | type[ObjectiveSACPolicy],
         env: GymEnv | str,
         learning_rate: float | Schedule = 1e-3,
         buffer_size: int = 1_000_000,
@@ -498,7 +498,7 @@ class ObjectiveSAC(GradientStep, SAC):
             sibling method such as EncoderSAC for DBCSAC) saved it: the message names it and the class to use
         """
         data, path = read_saved_data(path)
-        check_saved_class(cls, data, path, DBCPolicy, ObjectiveSAC)
+        check_saved_class(cls, data, path, ObjectiveSACPolicy, ObjectiveSAC)
         try:
             model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         except (ValueError, RuntimeError, *CORRUPT_ERRORS) as error:

@@ -17,10 +17,10 @@ from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_choice, c
 from sb3_dbc.common.distributions import SQUASH_LOG_DETS, ExactSquashedDiagGaussianDistribution
 from sb3_dbc.common.torch_layers import (
     CONV_INITS,
-    DBCEncoder,
-    DBCMlpEncoder,
-    DBCMultiInputEncoder,
     DetachedTrunkExtractor,
+    MlpEncoder,
+    MultiInputEncoder,
+    PixelEncoder,
     SplitFeaturesExtractor,
     orthogonal_init,
 )
@@ -87,7 +87,7 @@ def checked_observation(observation: Any, space: spaces.Space, normalize_images:
     return observation
 
 
-class DBCActor(Actor):
+class ObjectiveSACActor(Actor):
     """SB3's SAC actor, with the log standard deviation squashed into ``log_std_bounds`` by tanh (the authors'
     code: ``low + (high - low) * (tanh(x) + 1) / 2``) instead of SB3's clamp to [-20, 2].
 
@@ -145,7 +145,7 @@ class DBCActor(Actor):
         return self.action_dist.log_prob_from_params(mean_actions, log_std, **kwargs)
 
 
-class DBCPolicy(SACPolicy):
+class ObjectiveSACPolicy(SACPolicy):
     """Actor, twin critics, target critics and the auxiliary objective of DBC (pixels by default).
 
     Ownership and gradient routing (the authors' design, which SB3's ``share_features_extractor`` inverts):
@@ -172,8 +172,8 @@ class DBCPolicy(SACPolicy):
     :param use_expln: use ``expln`` (gSDE only)
     :param clip_mean: clip the mean (gSDE only)
     :param features_extractor_class: a :class:`~sb3_dbc.common.torch_layers.SplitFeaturesExtractor` subclass
-        (default: :class:`DBCEncoder` for ``CnnPolicy``, :class:`DBCMlpEncoder` for ``MlpPolicy``,
-        :class:`DBCMultiInputEncoder` for ``MultiInputPolicy``)
+        (default: :class:`PixelEncoder` for ``CnnPolicy``, :class:`MlpEncoder` for ``MlpPolicy``,
+        :class:`MultiInputEncoder` for ``MultiInputPolicy``)
     :param features_extractor_kwargs: its keyword arguments (``features_dim=50``, ``use_tanh=False``, ...)
     :param normalize_images: scale uint8 images to [0, 1] before the encoder
     :param optimizer_class: optimizer class
@@ -194,10 +194,10 @@ class DBCPolicy(SACPolicy):
     :param aux_objective_kwargs: its keyword arguments (set by ObjectiveSAC)
     """
 
-    default_features_extractor_class: ClassVar[type[SplitFeaturesExtractor]] = DBCEncoder
+    default_features_extractor_class: ClassVar[type[SplitFeaturesExtractor]] = PixelEncoder
     critic: ContinuousCritic
     critic_target: ContinuousCritic
-    actor: DBCActor
+    actor: ObjectiveSACActor
     aux_objective: AuxiliaryObjective
 
     def __init__(
@@ -236,13 +236,13 @@ class DBCPolicy(SACPolicy):
             features_extractor_class = self.default_features_extractor_class
         if not (isinstance(features_extractor_class, type) and issubclass(features_extractor_class, SplitFeaturesExtractor)):
             raise TypeError(
-                f"DBCPolicy needs a features extractor split into a shared trunk and a head (a SplitFeaturesExtractor "
-                f"subclass such as DBCEncoder or DBCMlpEncoder), got {features_extractor_class}"
+                "ObjectiveSACPolicy needs a features extractor split into a shared trunk and a head (a "
+                f"SplitFeaturesExtractor subclass such as PixelEncoder or MlpEncoder), got {features_extractor_class}"
             )
         if len(log_std_bounds) != 2 or not log_std_bounds[0] < log_std_bounds[1]:
             raise ValueError(f"log_std_bounds must be (low, high) with low < high, got {log_std_bounds}")
         features_extractor_kwargs = dict(features_extractor_kwargs or {})
-        if not normalize_images and issubclass(features_extractor_class, (DBCEncoder, DBCMultiInputEncoder)):
+        if not normalize_images and issubclass(features_extractor_class, (PixelEncoder, MultiInputEncoder)):
             features_extractor_kwargs.setdefault("normalized_image", True)
         # Read by _build(), which SACPolicy.__init__ calls (plain attributes may precede nn.Module.__init__).
         self.log_std_bounds = (float(log_std_bounds[0]), float(log_std_bounds[1]))
@@ -313,11 +313,13 @@ class DBCPolicy(SACPolicy):
         """The actor's trainable parameters: its head and MLP, not the trunk it shares with the critic."""
         return [p for name, p in self.actor.named_parameters() if not name.startswith("features_extractor.trunk.")]
 
-    def make_actor(self, features_extractor: DetachedTrunkExtractor | None = None) -> DBCActor:  # type: ignore[override]
+    def make_actor(self, features_extractor: DetachedTrunkExtractor | None = None) -> ObjectiveSACActor:  # type: ignore[override]
         if features_extractor is None:
-            raise ValueError("DBCPolicy.make_actor needs the DetachedTrunkExtractor that shares the critic's trunk")
+            raise ValueError("ObjectiveSACPolicy.make_actor needs the DetachedTrunkExtractor that shares the critic's trunk")
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return DBCActor(**actor_kwargs, log_std_bounds=self.log_std_bounds, squash_log_det=self.squash_log_det).to(self.device)
+        return ObjectiveSACActor(**actor_kwargs, log_std_bounds=self.log_std_bounds, squash_log_det=self.squash_log_det).to(
+            self.device
+        )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -385,17 +387,22 @@ class DBCPolicy(SACPolicy):
         return th.cat([q_net(qvalue_input) for q_net in critic.q_networks], dim=1)
 
 
-CnnPolicy = DBCPolicy
+CnnPolicy = ObjectiveSACPolicy
 
 
-class MlpPolicy(DBCPolicy):
-    """:class:`DBCPolicy` for state vectors: the encoder is :class:`DBCMlpEncoder` (same latent size)."""
+class MlpPolicy(ObjectiveSACPolicy):
+    """:class:`ObjectiveSACPolicy` for state vectors: the encoder is :class:`MlpEncoder` (same latent size)."""
 
-    default_features_extractor_class = DBCMlpEncoder
+    default_features_extractor_class = MlpEncoder
 
 
-class MultiInputPolicy(DBCPolicy):
-    """:class:`DBCPolicy` for Dict observations (images and vectors, e.g. pixels plus proprioception): the encoder is
-    :class:`DBCMultiInputEncoder` (conv trunk per image key, vector keys concatenated to it, one latent)."""
+class MultiInputPolicy(ObjectiveSACPolicy):
+    """:class:`ObjectiveSACPolicy` for Dict observations (images and vectors, e.g. pixels plus proprioception): the encoder is
+    :class:`MultiInputEncoder` (conv trunk per image key, vector keys concatenated to it, one latent)."""
 
-    default_features_extractor_class = DBCMultiInputEncoder
+    default_features_extractor_class = MultiInputEncoder
+
+
+# The names before 0.1.0 (they serve every method, not DBC's only): code and zips that name them still work.
+DBCPolicy = ObjectiveSACPolicy
+DBCActor = ObjectiveSACActor

@@ -124,12 +124,12 @@ def check_saved_class(cls: type, data: dict[str, Any], path: Any, policy_base: t
 
     ``cls`` loads a zip saved by ``cls`` itself or by a class it derives from that trains the same objective (a user's
     subclass of DBCSAC loads DBCSAC zips). Zips that name no saving class, or one that cannot be imported here, are
-    told apart by their policy (an sb3-dbc :class:`DBCPolicy` or not) and their objective.
+    told apart by their policy (an sb3-dbc :class:`ObjectiveSACPolicy` or not) and their objective.
 
     :param cls: the class whose ``load`` was called
     :param data: the zip's raw ``data`` JSON (:func:`read_saved_data`)
     :param path: the file, for the message
-    :param policy_base: :class:`~sb3_dbc.objective_sac.DBCPolicy`
+    :param policy_base: :class:`~sb3_dbc.objective_sac.ObjectiveSACPolicy`
     :param root: :class:`~sb3_dbc.ObjectiveSAC`
     :raises ValueError: naming the class that saved the zip and the one to load it with
     """

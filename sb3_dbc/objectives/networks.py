@@ -157,7 +157,7 @@ class InverseDynamicsModel(nn.Module):
 
 
 class PixelDecoder(nn.Module):
-    """Latent -> image, the mirror of :class:`~sb3_dbc.DBCEncoder`:
+    """Latent -> image, the mirror of :class:`~sb3_dbc.PixelEncoder`:
 
     ``Linear(Z, F * h * w) -> ReLU -> (num_layers - 1) x [ConvT(F -> F, 3x3, stride 1) -> ReLU]
     -> ConvT(F -> C, 3x3, stride 2, output_padding)``

@@ -24,8 +24,8 @@ from gymnasium import spaces
 from stable_baselines3 import SAC
 from torch import nn
 
-from sb3_dbc.common.torch_layers import DBCEncoder, DBCMlpEncoder, DBCMultiInputEncoder
-from sb3_dbc.objective_sac.policies import DBCPolicy, MlpPolicy, MultiInputPolicy
+from sb3_dbc.common.torch_layers import MlpEncoder, MultiInputEncoder, PixelEncoder
+from sb3_dbc.objective_sac.policies import MlpPolicy, MultiInputPolicy, ObjectiveSACPolicy
 from sb3_dbc.objective_sac.saving import class_path
 from sb3_dbc.objectives import OBJECTIVES
 
@@ -99,6 +99,15 @@ def method_classes() -> list[type[SAC]]:
     return sorted(found, key=class_path)
 
 
+#: The classes' paths before 0.1.0 renamed them (folders exported before still name them).
+RENAMED_CLASSES: dict[str, type] = {
+    "sb3_dbc.objective_sac.policies.DBCPolicy": ObjectiveSACPolicy,
+    "sb3_dbc.common.torch_layers.DBCEncoder": PixelEncoder,
+    "sb3_dbc.common.torch_layers.DBCMlpEncoder": MlpEncoder,
+    "sb3_dbc.common.torch_layers.DBCMultiInputEncoder": MultiInputEncoder,
+}
+
+
 def allowed_classes(extra_classes: Iterable[type] = ()) -> dict[str, type]:
     """The classes an exported folder may name, by ``"module.QualName"``: the sb3-dbc methods (ObjectiveSAC, DBCSAC,
     the baselines: :func:`method_classes`), policies, encoders and objectives, the torch activations and optimizers of
@@ -107,13 +116,13 @@ def allowed_classes(extra_classes: Iterable[type] = ()) -> dict[str, type]:
     :param extra_classes: more classes to allow
     :raises ExportError: an entry of ``extra_classes`` is not a class
     """
-    classes: list[type] = [*method_classes(), DBCPolicy, MlpPolicy, MultiInputPolicy]
-    classes += [DBCEncoder, DBCMlpEncoder, DBCMultiInputEncoder, *OBJECTIVES.values(), *ALLOWED_TORCH_CLASSES]
+    classes: list[type] = [*method_classes(), ObjectiveSACPolicy, MlpPolicy, MultiInputPolicy]
+    classes += [PixelEncoder, MlpEncoder, MultiInputEncoder, *OBJECTIVES.values(), *ALLOWED_TORCH_CLASSES]
     for cls in extra_classes:
         if not isinstance(cls, type):
             raise ExportError(f"extra_classes must hold classes, got {cls!r} ({type(cls).__name__})")
         classes.append(cls)
-    return {class_path(cls): cls for cls in classes}
+    return {**{class_path(cls): cls for cls in classes}, **RENAMED_CLASSES}
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -473,7 +473,7 @@ def model_card(config: Mapping[str, Any], name: str) -> str:
         "```python",
         "import sb3_dbc",
         "",
-        f'policy = sb3_dbc.load_policy("{name}")  # a DBCPolicy, in evaluation mode',
+        f'policy = sb3_dbc.load_policy("{name}")  # a ObjectiveSACPolicy, in evaluation mode',
         "action, _ = policy.predict(observation, deterministic=True)",
         f'model = sb3_dbc.{method}.from_exported("{name}", env)  # fresh optimizers, empty replay buffer',
         "model.learn(100_000)",

@@ -32,7 +32,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 from sb3_dbc.common.checks import ArgumentTypeError, check_int
 from sb3_dbc.common.devices import resolve_device
 from sb3_dbc.common.freezing import freeze_encoder
-from sb3_dbc.objective_sac.policies import DBCPolicy
+from sb3_dbc.objective_sac.policies import ObjectiveSACPolicy
 from sb3_dbc.objective_sac.saving import class_path
 from sb3_dbc.sharing.config import (
     CONFIG_FILE,
@@ -61,7 +61,7 @@ class _Exported:
         self.folder = local_folder(folder)  # an hf:// address: downloaded once, then read as a local folder
         self.config = read_local_config(self.folder)
         self.classes = allowed_classes(extra_classes)
-        self.policy_class = config_class(self.config, "policy", self.classes, DBCPolicy, "an sb3-dbc policy")
+        self.policy_class = config_class(self.config, "policy", self.classes, ObjectiveSACPolicy, "an sb3-dbc policy")
         self.algorithm_class = config_class(self.config, "algorithm", self.classes, SAC, "an sb3-dbc method")
         self.observation_space = space_from_json(self.config["observation_space"], "observation_space")
         self.action_space = space_from_json(self.config["action_space"], "action_space")
@@ -100,7 +100,7 @@ class _Exported:
                 )
         return tensors
 
-    def build_policy(self, device: th.device | str) -> DBCPolicy:
+    def build_policy(self, device: th.device | str) -> ObjectiveSACPolicy:
         """The policy the config describes, with the folder's weights, in evaluation mode on ``device``."""
         try:
             policy = self.policy_class(
@@ -114,7 +114,7 @@ class _Exported:
         policy.set_training_mode(False)
         return policy.to(resolve_device(device))  # a device that is not there warns, as the methods do
 
-    def load_weights(self, policy: DBCPolicy) -> None:
+    def load_weights(self, policy: ObjectiveSACPolicy) -> None:
         """Copy the folder's tensors into ``policy`` after checking they are exactly the ones it has.
 
         :raises ExportError: a tensor missing, one the policy has no place for, or one of another shape or type
@@ -157,7 +157,9 @@ def read_config(folder: str | os.PathLike) -> dict[str, Any]:
     return read_local_config(local_folder(folder))
 
 
-def load_policy(folder: str | os.PathLike, device: th.device | str = "auto", extra_classes: Sequence[type] = ()) -> DBCPolicy:
+def load_policy(
+    folder: str | os.PathLike, device: th.device | str = "auto", extra_classes: Sequence[type] = ()
+) -> ObjectiveSACPolicy:
     """The policy of an exported folder, predicting exactly as the exported model did (``policy.predict(obs,
     deterministic=True)``), without unpickling anything or importing any module the folder names.
 
@@ -170,7 +172,7 @@ def load_policy(folder: str | os.PathLike, device: th.device | str = "auto", ext
     :param device: ``"cpu"``, ``"cuda"``, ``"auto"``
     :param extra_classes: classes of your own the folder names (an objective, an encoder); only these and the
         allow-list of :func:`~sb3_dbc.sharing.config.allowed_classes` are accepted
-    :return: a :class:`~sb3_dbc.objective_sac.DBCPolicy` (or subclass) in evaluation mode
+    :return: a :class:`~sb3_dbc.objective_sac.ObjectiveSACPolicy` (or subclass) in evaluation mode
     :raises ExportError: one line naming the problem: not an exported folder, a file missing, truncated or changed
         since export, a class outside the allow-list, or tensors that do not match the config
     """

@@ -23,7 +23,7 @@ from stable_baselines3.common.type_aliases import GymEnv
 from stable_baselines3.common.vec_env import VecEnv
 
 from sb3_dbc.common.checks import check_int
-from sb3_dbc.objective_sac.policies import DBCPolicy
+from sb3_dbc.objective_sac.policies import ObjectiveSACPolicy
 from sb3_dbc.sharing.config import REPLAY_FILE, RESULTS_FILE, ExportError
 from sb3_dbc.sharing.loading import exported_env
 
@@ -73,7 +73,7 @@ def _video_codec() -> str:
     raise ExportError(f"video=True needs an H.264 encoder, and this PyAV ({av.__version__}) has none of {VIDEO_CODECS}")
 
 
-def _record(policy: DBCPolicy, venv: VecEnv, seed: int | None) -> tuple[bytes, dict[str, Any]]:
+def _record(policy: ObjectiveSACPolicy, venv: VecEnv, seed: int | None) -> tuple[bytes, dict[str, Any]]:
     """One deterministic episode of ``policy`` on ``venv``'s first env, as mp4 bytes, and what it shows."""
     import imageio.v3 as iio  # noqa: PLC0415
 
@@ -111,7 +111,7 @@ def _record(policy: DBCPolicy, venv: VecEnv, seed: int | None) -> tuple[bytes, d
 
 
 def measure(
-    policy: DBCPolicy,
+    policy: ObjectiveSACPolicy,
     config: Mapping[str, Any],
     evaluate: int | None,
     video: bool,
