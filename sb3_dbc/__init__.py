@@ -39,14 +39,15 @@ _LAZY_EXPORTS = {
     "sb3_dbc.buffers": ("DictFrameStackReplayBuffer", "FrameStackReplayBuffer"),
     "sb3_dbc.checkpoints": ("ResumableCheckpoint", "resume"),
     "sb3_dbc.common.allocator": ("tune_cpu_allocator",),
-    "sb3_dbc.common.torch_layers": ("PixelEncoder", "DBCEncoder"),  # DBCEncoder: its name before 0.1.0
+    "sb3_dbc.common.torch_layers": ("PixelEncoder",),
     "sb3_dbc.dbc": ("DBCSAC",),
     "sb3_dbc.envs": ("make_dmc_env", "make_highway_env", "split_video_files"),
     "sb3_dbc.objective_sac": ("ObjectiveSAC",),
     "sb3_dbc.sharing": ("export_policy", "inspect_zip", "load_policy"),
 }
 
-__getattr__, __dir__ = lazy_exports(__name__, _LAZY_EXPORTS, globals())
+# DBCEncoder: PixelEncoder's name before 0.1.0.
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY_EXPORTS, globals(), renamed={"DBCEncoder": "PixelEncoder"})
 
 __all__ = [
     "DBCSAC",

@@ -1161,7 +1161,9 @@ def test_the_old_class_names_are_aliases():
     from sb3_dbc.common import torch_layers
     from sb3_dbc.objective_sac import policies
 
-    assert sb3_dbc.DBCEncoder is torch_layers.DBCEncoder is torch_layers.PixelEncoder
+    with pytest.warns(DeprecationWarning, match="sb3_dbc.DBCEncoder is now sb3_dbc.PixelEncoder"):
+        assert sb3_dbc.DBCEncoder is torch_layers.DBCEncoder is torch_layers.PixelEncoder
+    assert "DBCEncoder" not in dir(sb3_dbc) and "DBCEncoder" not in sb3_dbc.__all__
     assert torch_layers.DBCMlpEncoder is torch_layers.MlpEncoder
     assert torch_layers.DBCMultiInputEncoder is torch_layers.MultiInputEncoder
     assert policies.DBCPolicy is policies.ObjectiveSACPolicy and policies.DBCActor is policies.ObjectiveSACActor

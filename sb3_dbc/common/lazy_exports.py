@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -15,7 +16,10 @@ __all__ = ["lazy_exports"]
 
 
 def lazy_exports(
-    package: str, exports: Mapping[str, Sequence[str]], namespace: dict[str, Any]
+    package: str,
+    exports: Mapping[str, Sequence[str]],
+    namespace: dict[str, Any],
+    renamed: Mapping[str, str] | None = None,
 ) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:
     """The module-level ``__getattr__`` and ``__dir__`` of a package that re-exports names lazily::
 
@@ -29,6 +33,8 @@ def lazy_exports(
     :param package: the package's ``__name__``.
     :param exports: module name -> the names the package re-exports from it.
     :param namespace: the package's ``globals()``.
+    :param renamed: old name -> the listed name that replaced it: still importable, with a ``DeprecationWarning``,
+        and left out of ``dir()``.
     :return: ``__getattr__`` and ``__dir__`` (``dir()`` lists the package's globals and every listed name).
     """
     owners: dict[str, str] = {}
@@ -38,7 +44,19 @@ def lazy_exports(
                 raise ValueError(f"{package}: {name!r} is re-exported from both {owners[name]} and {module}")
             owners[name] = module
 
+    renamed = dict(renamed or {})
+    for old, new in renamed.items():
+        if new not in owners:
+            raise ValueError(f"{package}: {old!r} is renamed to {new!r}, which is not re-exported")
+
     def __getattr__(name: str) -> Any:
+        if name in renamed:
+            warnings.warn(
+                f"{package}.{name} is now {package}.{renamed[name]}; the old name will be removed",
+                DeprecationWarning,
+                stacklevel=2,
+            )
+            return __getattr__(renamed[name])
         module = owners.get(name)
         if module is not None:
             value = getattr(importlib.import_module(module), name)
