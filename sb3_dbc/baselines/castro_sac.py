@@ -5,7 +5,6 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.objective_sac import ObjectiveSAC, ObjectiveSACPolicy
-from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import CastroBisimObjective
 
 
@@ -43,4 +42,12 @@ class CastroBisimSAC(ObjectiveSAC):
         psi_coef: float = 1.0,
         **kwargs: Any,
     ) -> None:
-        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(CastroBisimSAC.__init__, locals()))
+        self.psi_hidden = psi_hidden
+        self.psi_tau = psi_tau
+        self.psi_pairs = psi_pairs
+        self.psi_coef = psi_coef
+        super().__init__(policy, env, *args, **kwargs)
+
+    def _objective_kwargs(self) -> dict[str, Any]:
+        """:class:`~sb3_dbc.objectives.CastroBisimObjective`'s arguments (its discount: ``gamma``)."""
+        return dict(psi_hidden=self.psi_hidden, psi_tau=self.psi_tau, psi_pairs=self.psi_pairs, psi_coef=self.psi_coef)

@@ -5,7 +5,6 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.objective_sac import ObjectiveSAC, ObjectiveSACPolicy
-from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import ContrastiveObjective
 
 
@@ -38,4 +37,13 @@ class ContrastiveSAC(ObjectiveSAC):
         contrastive_keys: str = "target",
         **kwargs: Any,
     ) -> None:
-        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(ContrastiveSAC.__init__, locals()))
+        self.contrastive_coef = contrastive_coef
+        self.temperature = temperature
+        self.contrastive_keys = contrastive_keys
+        super().__init__(policy, env, *args, **kwargs)
+
+    def _objective_kwargs(self) -> dict[str, Any]:
+        """:class:`~sb3_dbc.objectives.ContrastiveObjective`'s arguments."""
+        return dict(
+            contrastive_coef=self.contrastive_coef, temperature=self.temperature, contrastive_keys=self.contrastive_keys
+        )

@@ -5,7 +5,6 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.objective_sac import ObjectiveSAC, ObjectiveSACPolicy
-from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import DeepMDPObjective
 
 
@@ -40,4 +39,11 @@ class DeepMDPSAC(ObjectiveSAC):
         ensemble_size: int = 5,
         **kwargs: Any,
     ) -> None:
-        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(DeepMDPSAC.__init__, locals()))
+        self.reward_input = reward_input
+        self.transition_model = transition_model
+        self.ensemble_size = ensemble_size
+        super().__init__(policy, env, *args, **kwargs)
+
+    def _objective_kwargs(self) -> dict[str, Any]:
+        """:class:`~sb3_dbc.objectives.DeepMDPObjective`'s arguments."""
+        return dict(reward_input=self.reward_input, transition_model=self.transition_model, ensemble_size=self.ensemble_size)

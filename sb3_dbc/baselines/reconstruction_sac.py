@@ -5,7 +5,6 @@ from typing import Any
 from stable_baselines3.common.type_aliases import GymEnv
 
 from sb3_dbc.objective_sac import ObjectiveSAC, ObjectiveSACPolicy
-from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import ReconstructionObjective
 
 
@@ -15,7 +14,7 @@ class ReconstructionSAC(ObjectiveSAC):
     Objective: :class:`~sb3_dbc.objectives.ReconstructionObjective` (a fully connected layer and four 3x3, 32-channel
     transposed convolutions, stride 1 except the last with stride 2, ReLU between; L2 reconstruction of the
     observation from the latent plus ``latent_l2_coef * mean(||z||^2 / 2)``; decoder weight decay =
-    ``dynamics_weight_decay``, the paper's 1e-7 by default). The decoder mirrors the encoder's ``num_filters`` and
+    ``objective_weight_decay``, the paper's 1e-7 by default). The decoder mirrors the encoder's ``num_filters`` and
     ``num_layers`` (from ``policy_kwargs["features_extractor_kwargs"]``, 32 and 4 by default).
 
     Logged: ``reconstruction_loss``, ``latent_l2`` and the SAC keys.
@@ -41,10 +40,18 @@ class ReconstructionSAC(ObjectiveSAC):
         image_offset: float = 0.5,
         **kwargs: Any,
     ) -> None:
-        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(ReconstructionSAC.__init__, locals()))
+        self.reconstruction_coef = reconstruction_coef
+        self.latent_l2_coef = latent_l2_coef
+        self.image_offset = image_offset
+        super().__init__(policy, env, *args, **kwargs)
 
     def _objective_kwargs(self) -> dict[str, Any]:
-        # The decoder mirrors the encoder's convolutions.
+        """:class:`~sb3_dbc.objectives.ReconstructionObjective`'s arguments; the decoder mirrors the encoder's convs."""
         encoder_kwargs = self.policy_kwargs.get("features_extractor_kwargs") or {}
-        num_filters, num_layers = encoder_kwargs.get("num_filters", 32), encoder_kwargs.get("num_layers", 4)
-        return {**super()._objective_kwargs(), "num_filters": num_filters, "num_layers": num_layers}
+        return dict(
+            reconstruction_coef=self.reconstruction_coef,
+            latent_l2_coef=self.latent_l2_coef,
+            image_offset=self.image_offset,
+            num_filters=encoder_kwargs.get("num_filters", 32),
+            num_layers=encoder_kwargs.get("num_layers", 4),
+        )

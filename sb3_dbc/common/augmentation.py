@@ -21,6 +21,8 @@ from types import MappingProxyType
 from typing import Any
 
 import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
 
 from sb3_dbc.common.checks import check_choice, check_int, check_keys
 
@@ -98,3 +100,25 @@ def augment(images: th.Tensor, augmentation: str, options: Mapping[str, Any]) ->
     if augmentation == "shift":
         return random_shift(images, options["pad"])
     raise ValueError(f"Unknown augmentation {augmentation!r}; accepted: {', '.join(AUGMENTATIONS)}")
+
+
+def image_keys(observation_space: spaces.Space) -> list[str | None]:
+    """What an augmentation shifts in observations of ``observation_space``: ``[None]`` (the observation) for image
+    observations, the image keys of a Dict observation (vector keys never), ``[]`` for anything else."""
+    if isinstance(observation_space, spaces.Dict):
+        return [
+            key
+            for key, sub in observation_space.spaces.items()
+            if is_image_space(sub, check_channels=False, normalized_image=True)
+        ]
+    return [None] if is_image_space(observation_space, check_channels=False, normalized_image=True) else []
+
+
+def augment_observations(
+    observations: th.Tensor | dict[str, th.Tensor], keys: list[str | None], augmentation: str, options: Mapping[str, Any]
+) -> th.Tensor | dict[str, th.Tensor]:
+    """One augmented copy of a batch of observations: the images, or each image key of a Dict batch with its own
+    random shifts (:func:`image_keys`); vector keys unchanged."""
+    if not isinstance(observations, dict):
+        return augment(observations, augmentation, options)
+    return {key: augment(value, augmentation, options) if key in keys else value for key, value in observations.items()}

@@ -4,9 +4,7 @@ from typing import Any
 
 from stable_baselines3.common.type_aliases import GymEnv
 
-from sb3_dbc.common.checks import check_number
 from sb3_dbc.objective_sac import ObjectiveSAC, ObjectiveSACPolicy
-from sb3_dbc.objective_sac.arguments import keyword_only_arguments
 from sb3_dbc.objectives import BisimulationObjective
 
 
@@ -86,13 +84,32 @@ class DBCSAC(ObjectiveSAC):
         bisim_reward_norm: str | None = None,
         **kwargs: Any,
     ) -> None:
-        if bisim_discount is not None:
-            check_number("bisim_discount", bisim_discount, 0, 1, high_open=True, why=" (or None: gamma)")
-        bisim_distance_kwargs = dict(bisim_distance_kwargs or {})  # kept (and saved) as a dict
-        super().__init__(policy, env, *args, **kwargs, **keyword_only_arguments(DBCSAC.__init__, locals()))
+        # Kept as attributes (saved with the model); BisimulationObjective checks each when the policy builds it.
+        self.bisim_coef = bisim_coef
+        self.bisim_distance = bisim_distance
+        self.bisim_distance_kwargs = dict(bisim_distance_kwargs or {})
+        self.latent_max_norm = latent_max_norm
+        self.intrinsic_reward_coef = intrinsic_reward_coef
+        self.transition_model = transition_model
+        self.ensemble_size = ensemble_size
+        self.detach_dynamics = detach_dynamics
+        self.bisim_discount = bisim_discount
+        self.inverse_dynamics_coef = inverse_dynamics_coef
+        self.bisim_reward_norm = bisim_reward_norm
+        super().__init__(policy, env, *args, **kwargs)
 
     def _objective_kwargs(self) -> dict[str, Any]:
-        kwargs = super()._objective_kwargs()
-        bisim_discount = kwargs.pop("bisim_discount")  # the objective's discount, gamma unless given
-        reward_norm = kwargs.pop("bisim_reward_norm")
-        return {**kwargs, "discount": self.gamma if bisim_discount is None else bisim_discount, "reward_norm": reward_norm}
+        """:class:`~sb3_dbc.objectives.BisimulationObjective`'s arguments, from this method's options."""
+        return dict(
+            bisim_coef=self.bisim_coef,
+            bisim_distance=self.bisim_distance,
+            bisim_distance_kwargs=self.bisim_distance_kwargs,
+            latent_max_norm=self.latent_max_norm,
+            intrinsic_reward_coef=self.intrinsic_reward_coef,
+            transition_model=self.transition_model,
+            ensemble_size=self.ensemble_size,
+            detach_dynamics=self.detach_dynamics,
+            discount=self.gamma if self.bisim_discount is None else self.bisim_discount,
+            inverse_dynamics_coef=self.inverse_dynamics_coef,
+            reward_norm=self.bisim_reward_norm,
+        )

@@ -4,11 +4,14 @@ and what is accepted, before any buffer or network is built."""
 
 import importlib
 import inspect
-from collections.abc import Callable, Mapping
+import warnings
 from typing import Any
 
 from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
 
+from sb3_dbc.buffers import DictFrameStackReplayBuffer, FrameStackReplayBuffer, frame_stack_from_env
+from sb3_dbc.common.augmentation import image_keys
 from sb3_dbc.common.checks import check_choice, check_int, check_keys, check_number, close_match_hint
 from sb3_dbc.objective_sac.optimizers import AUXILIARY_OPTIMIZER_ARGUMENTS, OPTIMIZER_GROUPS
 from sb3_dbc.objectives import OBJECTIVES, AuxiliaryObjective
@@ -89,44 +92,67 @@ def choose_objective(
     return objective, objective_kwargs
 
 
-def keyword_only_arguments(init: Callable[..., Any], call_locals: Mapping[str, Any]) -> dict[str, Any]:
-    """The keyword-only arguments of ``init`` with their values: what a method's ``__init__`` passes on to
-    ObjectiveSAC as its objective's options, ``super().__init__(..., **keyword_only_arguments(Method.__init__,
-    locals()))``, so that each option is named once, in the signature.
+#: Arguments renamed in 0.1.0, old name -> new name: the old names still work, with a ``DeprecationWarning``, and
+#: zips saved under them still load.
+RENAMED_ARGUMENTS = {
+    "dynamics_lr": "objective_lr",
+    "dynamics_betas": "objective_betas",
+    "dynamics_weight_decay": "objective_weight_decay",
+}
 
-    :param init: the method's ``__init__``
-    :param call_locals: its ``locals()`` at the start of the call
+
+def take_renamed_arguments(algo_class: type, unknown: dict[str, Any], **given: Any) -> dict[str, Any]:
+    """The values of the renamed arguments: ``given`` (new name -> the value passed under it), with any old name
+    popped out of ``unknown`` in its place (warning once per call).
+
+    :raises TypeError: both the old and the new name were passed
     """
-    parameters = inspect.signature(init).parameters.values()
-    return {p.name: call_locals[p.name] for p in parameters if p.kind is inspect.Parameter.KEYWORD_ONLY}
+    values = dict(given)
+    for old, new in RENAMED_ARGUMENTS.items():
+        if old not in unknown:
+            continue
+        default = inspect.signature(algo_class.__init__).parameters[new].default
+        if given[new] != default:
+            raise TypeError(f"{algo_class.__name__} got both {old}= and {new}= (the new name of {old}): pass {new} only")
+        warnings.warn(f"{old} is now {new} (it sets the objective's optimizer): use {new}", DeprecationWarning, stacklevel=3)
+        values[new] = unknown.pop(old)
+    return values
 
 
-def method_option_names(algo_class: type) -> list[str]:
-    """The objective options of a method: the keyword-only arguments of the ``__init__`` of each class of its MRO
-    that names an objective in its own body (``objective_class``); ObjectiveSAC itself has none."""
-    return [
-        name
-        for cls in algo_class.__mro__
-        if "__init__" in vars(cls) and "objective_class" in vars(cls) and cls.objective_class is not None
-        for name, parameter in inspect.signature(cls.__init__).parameters.items()
-        if parameter.kind is parameter.KEYWORD_ONLY
-    ]
+def upgrade_saved_attributes(algo: Any) -> None:
+    """Rename the attributes of a model saved before 0.1.0 (``load`` sets them from the zip) to their new names."""
+    for old, new in RENAMED_ARGUMENTS.items():
+        if old in vars(algo):
+            setattr(algo, new, vars(algo).pop(old))
 
 
-def set_method_options(algo: Any, method_options: dict[str, Any]) -> None:
-    """Keep a method's objective options as attributes of ``algo`` (saved with the model, read by
-    ``_objective_kwargs``); refuse any other keyword argument."""
-    names = method_option_names(type(algo))
-    unknown = {name: value for name, value in method_options.items() if name not in names}
-    if unknown:
-        refuse_unknown_arguments(type(algo), unknown)
-    for name, value in method_options.items():
-        setattr(algo, name, value)
+def frame_stack_buffer(algo: Any) -> tuple[type | None, dict[str, Any]]:
+    """The replay buffer for ``replay_buffer_class=None``: ``FrameStackReplayBuffer`` (each frame stored once) for the
+    frame-stacked pixel envs of ``make_dmc_env``, ``DictFrameStackReplayBuffer`` for their Dict observations with one
+    image key; else ``None`` (SB3's choice) and the replay buffer kwargs unchanged."""
+    kwargs = dict(algo.replay_buffer_kwargs or {})
+    if algo.env is None or algo.n_steps > 1 or algo.optimize_memory_usage:
+        return None, kwargs
+    detected: dict[str, Any] = {}
+    if isinstance(algo.observation_space, spaces.Dict):
+        keys = image_keys(algo.observation_space)
+        layout = frame_stack_from_env(algo.env, key=keys[0]) if len(keys) == 1 else None
+        buffer_class: type = DictFrameStackReplayBuffer
+        if layout is not None:
+            detected["frame_key"] = keys[0]
+    else:
+        image = is_image_space(algo.observation_space, check_channels=False)
+        layout = frame_stack_from_env(algo.env) if image else None
+        buffer_class = FrameStackReplayBuffer
+    if layout is None:
+        return None, kwargs
+    detected.update(frame_stack=layout[0], frame_channels=layout[1])
+    return buffer_class, {**detected, **kwargs}
 
 
 def refuse_unknown_arguments(algo_class: type, unknown: dict[str, Any]) -> None:
     """Raise a TypeError naming each unknown keyword argument, with the closest accepted one."""
-    accepted = {
+    accepted = set(RENAMED_ARGUMENTS) | {
         name
         for cls in algo_class.__mro__
         if "__init__" in vars(cls) and hasattr(cls, "objective_class")
@@ -191,7 +217,7 @@ def check_arguments(
     check_int("target_update_interval", target_update_interval, 1)
     for arg, value in (("tau", tau), ("encoder_tau", algo.encoder_tau), ("gamma", gamma)):
         check_number(arg, value, 0, 1)
-    check_number("dynamics_weight_decay", algo.dynamics_weight_decay, 0)
+    check_number("objective_weight_decay", algo.objective_weight_decay, 0)
     _check_ent_coef(ent_coef)
     check_choice("ent_coef_loss_on", algo.ent_coef_loss_on, ENT_COEF_LOSSES)
     if algo.ent_coef_loss_on != "log_ent_coef" and not str(ent_coef).startswith("auto"):
@@ -223,3 +249,19 @@ def check_arguments(
             )
     if "betas" in (policy_kwargs.get("optimizer_kwargs") or {}):
         raise ValueError("Set Adam betas per network (actor_betas, critic_betas, ...), not in optimizer_kwargs")
+
+
+def check_setup(algo: Any) -> None:
+    """What ``_setup_model`` refuses before building anything: no objective (a model that ``load`` did not fill in),
+    or an image augmentation without image observations."""
+    if algo.objective is None:
+        raise ValueError(
+            f"{type(algo).__name__} needs an objective: objective=<one of {', '.join(OBJECTIVES)}, 'module:Class' "
+            "or an AuxiliaryObjective subclass>"
+        )
+    if algo.augmentation is not None and not image_keys(algo.observation_space):
+        raise ValueError(
+            f"augmentation={algo.augmentation!r} shifts images: it needs (channels, height, width) image "
+            f"observations (or a Dict with an image key), got {algo.observation_space}; use augmentation=None "
+            "for state vectors"
+        )

@@ -50,11 +50,11 @@ OPTIMIZER_GROUPS: tuple[OptimizerGroup, ...] = (
         "encoder", "policy.encoder_optimizer", lambda model: list(model.policy.encoder.parameters()), auxiliary=True
     ),
     OptimizerGroup(
-        "dynamics",
+        "objective",
         "policy.aux_optimizer",
         lambda model: list(model.policy.aux_objective.parameters()),
         auxiliary=True,
-        weight_decay="dynamics_weight_decay",
+        weight_decay="objective_weight_decay",
     ),
     # SB3 makes log(alpha) (and its optimizer) only for a learned entropy coefficient.
     OptimizerGroup(

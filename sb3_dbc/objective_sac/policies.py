@@ -1,6 +1,8 @@
 """The policy of ObjectiveSAC (and so of every method here): SAC's actor and critics around one shared encoder trunk,
 routed as in DBC, and the auxiliary objective."""
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from functools import partial
 from typing import Any, ClassVar
 
@@ -9,12 +11,15 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.preprocessing import is_image_space, preprocess_obs
-from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from stable_baselines3.common.type_aliases import PyTorchObs, ReplayBufferSamples, Schedule
+from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
+from torch.nn import functional as F
 
-from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_choice, check_keys
+from sb3_dbc.common.checks import check_bool, check_choice
 from sb3_dbc.common.distributions import SQUASH_LOG_DETS, ExactSquashedDiagGaussianDistribution
+from sb3_dbc.common.precision import autocast
 from sb3_dbc.common.torch_layers import (
     CONV_INITS,
     DetachedTrunkExtractor,
@@ -24,67 +29,8 @@ from sb3_dbc.common.torch_layers import (
     SplitFeaturesExtractor,
     orthogonal_init,
 )
-from sb3_dbc.objectives import AuxiliaryObjective, NoAuxiliaryObjective
-
-
-def checked_observation(observation: Any, space: spaces.Space, normalize_images: bool, name: str = "observation") -> Any:
-    """An observation for SB3's ``predict``, checked against the observation space (SB3 gives raw errors for lists
-    of images and accepts a float image already scaled to [0, 1], which its preprocessing divides by 255 again).
-
-    :param observation: what was passed to ``predict``: a numpy array (a list or tuple of numbers is made into
-        one), or a dict of them for a Dict space
-    :param space: the policy's observation space
-    :param normalize_images: whether the policy divides image observations by 255
-    :param name: the observation's name in messages
-    :return: the observation, lists made into arrays
-    :raises ArgumentTypeError: not an array of numbers (or a dict of them for a Dict space)
-    :raises ValueError: a dict with other keys than the space's, a ragged list, an image array of the wrong number
-        of dimensions, or an image of a uint8 space given as floats or with values outside [0, 255]
-    """
-    if isinstance(observation, tuple) and len(observation) == 2 and isinstance(observation[1], dict):
-        return observation  # `env.reset()`'s (obs, info) passed whole: SB3's own message explains the two APIs
-    if isinstance(space, spaces.Dict):
-        if not isinstance(observation, dict):
-            raise ArgumentTypeError(
-                f"{name} must be a dict of numpy arrays with the keys {sorted(space.spaces)} of the Dict observation "
-                f"space, got {type(observation).__name__}"
-            )
-        check_keys(f"keys of {name}", observation, space.spaces)
-        missing = sorted(set(space.spaces) - set(observation))
-        if missing:
-            raise ValueError(
-                f"{name} lacks the keys {missing} of the Dict observation space (its keys: {sorted(space.spaces)})"
-            )
-        return {
-            key: checked_observation(value, space[key], normalize_images, f"{name}[{key!r}]")
-            for key, value in observation.items()
-        }
-    if isinstance(observation, (list, tuple, int, float, np.generic)):
-        try:
-            observation = np.asarray(observation)
-        except ValueError as error:  # a ragged list
-            raise ValueError(
-                f"{name} must be one array of numbers; this {type(observation).__name__} cannot be made into one ({error})"
-            ) from error
-    if not isinstance(observation, np.ndarray) or observation.dtype.kind not in "biuf":
-        what = f"an array of {observation.dtype}" if isinstance(observation, np.ndarray) else type(observation).__name__
-        raise ArgumentTypeError(f"{name} must be a numpy array of numbers as the env returns it, got {what}")
-    if is_image_space(space) and observation.ndim not in (len(space.shape), len(space.shape) + 1):
-        # SB3's image transpose fails on these with a bare "axes don't match array"; other shapes get its message.
-        raise ValueError(
-            f"{name} must be one image of shape {space.shape} or a batch (n_envs, {', '.join(map(str, space.shape))}), "
-            f"got an array of shape {observation.shape}"
-        )
-    if normalize_images and is_image_space(space) and observation.dtype != space.dtype:
-        # The policy scales uint8 images to [0, 1] itself: a scaled or float image would silently be scaled again.
-        in_range = observation.size == 0 or (observation.min() >= 0 and observation.max() <= 255)
-        if observation.dtype.kind not in "iu" or not in_range:
-            values = f" values in [{observation.min()}, {observation.max()}]" if observation.size else ""
-            raise ValueError(
-                f"{name} must be an image of integers in [0, 255] like the observation space ({space.dtype}), got "
-                f"{observation.dtype}{values}: pass the env's observation as it is (the policy divides it by 255)"
-            )
-    return observation
+from sb3_dbc.objective_sac.observations import checked_observation
+from sb3_dbc.objectives import AuxiliaryObjective, LatentBatch, NoAuxiliaryObjective
 
 
 class ObjectiveSACActor(Actor):
@@ -344,7 +290,7 @@ class ObjectiveSACPolicy(SACPolicy):
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """SB3's ``predict``, after checking the observation (:func:`checked_observation`).
+        """SB3's ``predict``, after checking the observation (:func:`~sb3_dbc.objective_sac.observations.checked_observation`).
 
         :param observation: one observation or a batch, as the env returns them (a dict of arrays for Dict spaces)
         :param state: unused (no recurrent state), SB3's signature
@@ -356,6 +302,42 @@ class ObjectiveSACPolicy(SACPolicy):
         return super().predict(observation, state, episode_start, deterministic)
 
     # --- Pieces ObjectiveSAC.train() composes, so each batch goes through the conv trunk once ---
+
+    def encoder_batch(
+        self,
+        data: ReplayBufferSamples,
+        dtype: th.dtype,
+        gamma: float,
+        augment: Callable[[PyTorchObs], PyTorchObs] | None = None,
+        q_copies: int = 1,
+        target_copies: int = 1,
+    ) -> "EncoderBatch":
+        """A sampled batch's observations as the encoder reads them: ``augment``-ed (on the raw uint8 images: integer
+        shifts are exact there), ``q_copies`` (DrQ's M) of the observations and ``target_copies`` (K) of the next
+        observations stacked so that each conv pass reads them together, then preprocessed (:meth:`preprocess`).
+
+        :param data: the replay batch
+        :param dtype: the float type of the preprocessed images
+        :param gamma: the discount where the batch has none of its own (n-step returns)
+        :param augment: draws one augmented copy of a batch of observations (``None``: one plain copy of each)
+        :param q_copies: M
+        :param target_copies: K
+        """
+        observations, next_observations = data.observations, data.next_observations
+        if augment is not None:
+            # The first copy of each is drawn first, so one copy of each draws the random shifts it always did.
+            obs_copies, next_copies = [augment(observations)], [augment(next_observations)]
+            obs_copies += [augment(observations) for _ in range(q_copies - 1)]
+            next_copies += [augment(next_observations) for _ in range(target_copies - 1)]
+            observations, next_observations = _concat(obs_copies), _concat(next_copies)
+        return EncoderBatch(
+            observations=self.preprocess(observations, dtype),
+            next_observations=self.preprocess(next_observations, dtype),
+            q_copies=q_copies if augment is not None else 1,
+            target_copies=target_copies if augment is not None else 1,
+            batch_size=data.actions.shape[0],
+            discounts=data.discounts if data.discounts is not None else gamma,
+        )
 
     def preprocess(self, obs: PyTorchObs, dtype: th.dtype = th.float32) -> PyTorchObs:
         """SB3's preprocessing (uint8 images -> floats in [0, 1]), in the conv trunk's memory layout.
@@ -385,6 +367,111 @@ class ObjectiveSACPolicy(SACPolicy):
         """Every Q head of ``critic`` on latents ``z`` (B, Z) and actions (B, A): shape (B, n_critics)."""
         qvalue_input = th.cat([z, actions], dim=1)
         return th.cat([q_net(qvalue_input) for q_net in critic.q_networks], dim=1)
+
+    def trunk_features(self, encoder: SplitFeaturesExtractor, observations: PyTorchObs, dtype: th.dtype | None) -> th.Tensor:
+        """``encoder``'s conv trunk features. For a bfloat16 batch (``precision="bf16"``) the convolutions, most of
+        an update's arithmetic, run under bfloat16 autocast and the features stay bfloat16: the latent heads run
+        their wide Linear in bfloat16 and everything after it in float32."""
+        if dtype in (None, th.float32):
+            return encoder.trunk(observations)
+        with autocast(self.device, True):
+            return encoder.trunk(observations)
+
+    def soft_td_target(
+        self,
+        rewards: th.Tensor,
+        dones: th.Tensor,
+        next_h: th.Tensor,
+        target_next_z: th.Tensor,
+        ent_coef: th.Tensor,
+        discounts: th.Tensor | float,
+        copies: int = 1,
+    ) -> th.Tensor:
+        """``r + (1 - done) * gamma * (min_k Qbar_k(zbar', a') - alpha * log pi(a' | s'))``, ``a' ~ pi(s')``; over K
+        stacked copies of the next observations in ``next_h``, the mean of their K targets (DrQ's target averaging)."""
+        next_actions, next_log_prob = self.actor.action_log_prob_from_trunk(next_h)
+        next_q = self.q_values(self.critic_target, target_next_z, next_actions).min(dim=1, keepdim=True).values
+        next_q = next_q - ent_coef * next_log_prob.reshape(-1, 1)
+        if copies > 1:  # the mean of the K targets r + (1 - done) gamma V_k is r + (1 - done) gamma mean_k V_k
+            next_q = next_q.reshape(copies, -1, 1).mean(dim=0)
+        return rewards + (1 - dones) * discounts * next_q
+
+    def critic_loss(self, z: th.Tensor, actions: th.Tensor, target_q: th.Tensor, copies: int = 1) -> th.Tensor:
+        """SB3's 0.5 * sum of the Q heads' MSEs (the authors sum without 0.5: a constant factor that Adam removes);
+        over M stacked copies of the observations in ``z``, the sum of their M losses against the one target (DrQ)."""
+        if copies > 1:
+            actions, target_q = actions.repeat(copies, 1), target_q.repeat(copies, 1)
+        current_q = self.q_values(self.critic, z, actions)  # (M * B, n_critics)
+        loss = 0.5 * sum(F.mse_loss(current_q[:, k : k + 1], target_q) for k in range(current_q.shape[1]))
+        return loss * copies if copies > 1 else loss  # the MSE over M * B rows is the mean of the M copies' MSEs
+
+    def actor_loss(self, h: th.Tensor, ent_coef: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+        """SAC's actor loss ``mean(alpha * log pi(a | s) - min_k Q_k(z, a))``, ``a ~ pi(s)``, on detached trunk features
+        ``h`` (the encoder gets no gradient; the Q heads give it to the actions only); and the log-probabilities (B, 1)."""
+        actions_pi, log_prob = self.actor.action_log_prob_from_trunk(h)
+        log_prob = log_prob.reshape(-1, 1)
+        with th.no_grad():
+            z = self.encoder.head(h)  # the critic's latent, as in critic(obs, pi, detach_encoder=True)
+        self.critic.requires_grad_(False)
+        try:
+            min_q = self.q_values(self.critic, z, actions_pi).min(dim=1, keepdim=True).values
+        finally:
+            self.critic.requires_grad_(True)
+        return (ent_coef * log_prob - min_q).mean(), log_prob
+
+    def objective_losses(self, batch: LatentBatch, dtype: th.dtype | None) -> dict[str, th.Tensor]:
+        """The objective's losses; for a bfloat16 batch its forward runs under bfloat16 autocast only if the objective
+        allows it (``bf16_autocast``, e.g. the reconstruction decoder's deconvolutions)."""
+        if dtype in (None, th.float32) or not self.aux_objective.bf16_autocast:
+            return self.aux_objective(batch)
+        with autocast(self.device, True):
+            return self.aux_objective(batch)
+
+    def update_targets(self, tau: float, encoder_tau: float) -> None:
+        """Q heads -> target with ``tau``, encoder -> target encoder with ``encoder_tau``, and the objective's own
+        targets (:meth:`~sb3_dbc.objectives.AuxiliaryObjective.update_targets`, if it has any)."""
+        q_heads = [p for name, p in self.critic.named_parameters() if not name.startswith("features_extractor.")]
+        q_heads_target = [p for name, p in self.critic_target.named_parameters() if not name.startswith("features_extractor.")]
+        polyak_update(q_heads, q_heads_target, tau)
+        polyak_update(self.encoder.parameters(), self.target_encoder.parameters(), encoder_tau)
+        if self.aux_objective.has_targets:
+            self.aux_objective.update_targets()
+
+
+@dataclass
+class EncoderBatch:
+    """A sampled batch's observations as the encoder reads them (:meth:`ObjectiveSACPolicy.encoder_batch`).
+
+    :param observations: ``q_copies`` copies of the observations, (M * B, ...)
+    :param next_observations: ``target_copies`` copies of the next observations, (K * B, ...)
+    :param q_copies: M
+    :param target_copies: K
+    :param batch_size: B
+    :param discounts: the batch's discounts (n-step returns) or ``gamma``
+    """
+
+    observations: PyTorchObs
+    next_observations: PyTorchObs
+    q_copies: int
+    target_copies: int
+    batch_size: int
+    discounts: th.Tensor | float
+
+    def first(self, stacked: Any) -> Any:
+        """The first copy (the first ``batch_size`` rows) of a tensor, or of each tensor of a Dict, computed from the
+        stacked copies: the copy the objective and the actor read."""
+        if isinstance(stacked, dict):
+            return {key: self.first(value) for key, value in stacked.items()}
+        return stacked if stacked.shape[0] == self.batch_size else stacked[: self.batch_size]
+
+
+def _concat(copies: list[PyTorchObs]) -> PyTorchObs:
+    """Augmented copies of one batch stacked along the batch axis (each key of a Dict batch on its own)."""
+    if len(copies) == 1:
+        return copies[0]
+    if isinstance(copies[0], dict):
+        return {key: th.cat([copy[key] for copy in copies]) for key in copies[0]}  # type: ignore[index]
+    return th.cat(copies)  # type: ignore[arg-type]
 
 
 CnnPolicy = ObjectiveSACPolicy

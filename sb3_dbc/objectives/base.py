@@ -48,7 +48,7 @@ class AuxiliaryObjective(nn.Module, ABC):
     Subclasses take ``(latent_dim, action_space, observation_space, **kwargs)``, check their own keyword arguments
     and implement :meth:`forward`; an objective with target networks of its own overrides :meth:`update_targets`.
     The policy builds the objective, so its parameters are saved with the policy; the algorithm trains them with
-    the objective's own optimizer (the ``dynamics_*`` settings of :class:`~sb3_dbc.ObjectiveSAC`).
+    the objective's own optimizer (the ``objective_*`` settings of :class:`~sb3_dbc.ObjectiveSAC`).
 
     :param latent_dim: size Z of the encoder latent
     :param action_space: the (Box) action space
@@ -62,6 +62,10 @@ class AuxiliaryObjective(nn.Module, ABC):
     #: Under ``precision="bf16"``: True runs :meth:`forward` under bfloat16 autocast (worth it for convolutions; its
     #: networks' outputs are then bfloat16, so cast them before a loss); False (default) runs it in float32.
     bf16_autocast: ClassVar[bool] = False
+    #: True for an objective with a ``discount`` argument: the algorithm passes its ``gamma`` unless one is given.
+    takes_discount: ClassVar[bool] = False
+    #: True for an objective with target networks of its own: the algorithm calls :meth:`update_targets` with its own.
+    has_targets: ClassVar[bool] = False
 
     def __init__(self, latent_dim: int, action_space: spaces.Box, observation_space: spaces.Space | None = None) -> None:
         super().__init__()
@@ -80,6 +84,7 @@ class AuxiliaryObjective(nn.Module, ABC):
         """
 
     def update_targets(self) -> None:
-        """Update the objective's own target networks; the algorithm calls it each time it updates its targets (every
-        ``target_update_interval`` gradient steps, after the Q-head and encoder targets). Default: nothing to update.
+        """Update the objective's own target networks (an objective that has some sets :attr:`has_targets`); the
+        algorithm calls it each time it updates its targets (every ``target_update_interval`` gradient steps, after
+        the Q-head and encoder targets). Default: nothing to update.
         """

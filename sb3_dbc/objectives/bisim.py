@@ -80,6 +80,7 @@ class BisimulationObjective(AuxiliaryObjective):
     """
 
     min_batch_size = 2  # a pair loss
+    takes_discount = True
 
     def __init__(
         self,
@@ -109,7 +110,8 @@ class BisimulationObjective(AuxiliaryObjective):
         }
         self.bisim_distance = bisim_distance
         self.bisim_coef = check_number("bisim_coef", bisim_coef, 0)
-        self.discount = check_number("discount", discount, 0, 1)
+        # c < 1: at 1 the metric's fixed point is no longer bounded (Ferns et al.).
+        self.discount = check_number("discount", discount, 0, 1, high_open=True, why=" (DBCSAC's bisim_discount, or gamma)")
         if latent_max_norm is not None:
             check_number("latent_max_norm", latent_max_norm, 0, low_open=True, why=" (or None: off)")
             if self.distance.max_norm_ord is None:
