@@ -19,8 +19,9 @@ from cli_fixtures import REPO, write_config
 from zoo_log_fakes import write_run
 
 from sb3_dbc import __version__
-from sb3_dbc.cli import commands, main
+from sb3_dbc.cli import main
 from sb3_dbc.cli import sweep as sweep_cli
+from sb3_dbc.cli.commands import shared as cli_shared
 
 ENV_ID = "sb3_dbc/cartpole-swingup-v0"
 RUN = "logs/dbcsac/sb3_dbc-cartpole-swingup-v0_1"
@@ -53,7 +54,7 @@ def tiny_dbcsac_configs(tmp_path, monkeypatch):
     configs = tmp_path / "zoo_configs"
     configs.mkdir()
     write_config(configs / "dbcsac.yml", {ENV_ID: entry})
-    monkeypatch.setattr(commands, "CONFIG_DIR", configs)
+    monkeypatch.setattr(cli_shared, "CONFIG_DIR", configs)
     monkeypatch.chdir(tmp_path)
     return configs
 

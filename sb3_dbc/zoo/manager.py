@@ -85,7 +85,7 @@ class DBCExperimentManager(ExperimentManager):
 
     #: ``--checkpoint-freq`` (agent steps summed over the envs; 0: off), ``--keep-checkpoints`` and the original
     #: command line stored in each checkpoint (set by ``sb3-dbc train`` on a subclass, see
-    #: ``sb3_dbc.cli.commands._resumable_manager``).
+    #: ``sb3_dbc.cli.commands.train_enjoy._resumable_manager``).
     checkpoint_freq: int = 0
     keep_checkpoints: int | None = 2
     command_argv: list[str] | None = None
