@@ -104,10 +104,12 @@ def test_td_target_is_the_mean_of_the_targets_of_k_copies():
     # minus alpha log pi (alpha 0.5): 9.5, 17, 12.5, 24; mean over the copies: 11 and 20.5.
     target_next_z = th.tensor([[10.0, 12.0], [20.0, 18.0], [14.0, 16.0], [30.0, 26.0]])
     data = SimpleNamespace(rewards=th.tensor([[1.0], [2.0]]), dones=th.tensor([[0.0], [1.0]]))
-    target = model._soft_td_target(data, th.zeros(4, 8), target_next_z, th.tensor(0.5), 0.9, copies=2)
+    target = model.policy.soft_td_target(
+        data.rewards, data.dones, th.zeros(4, 8), target_next_z, th.tensor(0.5), 0.9, copies=2
+    )
     assert th.allclose(target, th.tensor([[1.0 + 0.9 * 11.0], [2.0]]))
     # One copy: the first copy's target alone (9.5 for the first sample).
-    one = model._soft_td_target(data, th.zeros(2, 8), target_next_z[:2], th.tensor(0.5), 0.9)
+    one = model.policy.soft_td_target(data.rewards, data.dones, th.zeros(2, 8), target_next_z[:2], th.tensor(0.5), 0.9)
     assert th.allclose(one, th.tensor([[1.0 + 0.9 * 9.5], [2.0]]))
 
 
@@ -119,8 +121,8 @@ def test_critic_loss_sums_the_losses_of_m_copies():
     actions = th.zeros(2, model.action_space.shape[0])
     # MSEs against the targets 1, 2: Q1 copy 1 (0, 1) 0.5, copy 2 (4, 5) 20.5; Q2 copy 1 (1, 2) 2.5, copy 2 (5, 6)
     # 30.5. SB3's 0.5 x the sum over heads and copies: 27.
-    assert model._critic_loss(z, actions, target, copies=2).item() == pytest.approx(27.0)
-    assert model._critic_loss(z[:2], actions, target).item() == pytest.approx(0.5 * (0.5 + 2.5))
+    assert model.policy.critic_loss(z, actions, target, copies=2).item() == pytest.approx(27.0)
+    assert model.policy.critic_loss(z[:2], actions, target).item() == pytest.approx(0.5 * (0.5 + 2.5))
 
 
 @pytest.mark.parametrize("method", [EncoderSAC, DBCSAC])
@@ -144,16 +146,18 @@ def test_a_step_encodes_m_and_k_copies_and_the_objective_reads_the_first(method,
     hook.remove()
     # The online trunk: next observations (3 copies, no gradient), then the observations (2 copies, with gradient);
     # the sequential order re-encodes the first copy of each after the critic step for an objective that trains the
-    # encoder (DBCSAC's), and skips both passes and the objective for one that trains nothing (EncoderSAC's), whose
-    # only further pass is the actor's (every actor_update_freq updates).
+    # encoder (DBCSAC's). Both orders skip the objective that trains nothing (EncoderSAC's), and the sequential one
+    # its two passes: its only further pass is the actor's (every actor_update_freq updates).
     assert batch_sizes[:2] == [24, 16]
     trains = model.policy.aux_objective.trains_encoder
     if update_order == "sequential" and trains:
         assert batch_sizes[2:4] == [8, 8]
     if update_order == "sequential" and not trains:
-        assert batch_sizes[2:] in ([], [8]) and objective_batches == []
-    else:
+        assert batch_sizes[2:] in ([], [8])
+    if trains:
         assert len(objective_batches) == 1 and len(objective_batches[0].z) == 8
+    else:
+        assert objective_batches == []
 
 
 def test_identical_copies_average_to_one_copy():

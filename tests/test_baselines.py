@@ -174,7 +174,7 @@ def test_castro_psi_target_moves_only_at_target_updates():
 
 
 def test_reconstruction_decoder_mirrors_the_encoder_and_decays_its_weights():
-    kwargs = tiny(dynamics_weight_decay=1e-5)
+    kwargs = tiny(objective_weight_decay=1e-5)
     kwargs["policy_kwargs"]["features_extractor_kwargs"].update(num_filters=16, num_layers=3)
     model = ReconstructionSAC("CnnPolicy", image_env(), **kwargs)
     decoder = model.policy.aux_objective.decoder
@@ -224,8 +224,8 @@ def test_tensorboard_run_is_named_after_the_method(tmp_path):
         (ContrastiveSAC, {"contrastive_key": "online"}, r"'contrastive_key' \(did you mean 'contrastive_keys'\?\)"),
         (
             EncoderSAC,
-            {"dynamics_lr": 1e-4, "encoder_betas": (0.9, 0.99)},
-            r"EncoderSAC trains no auxiliary objective \(NoAuxiliaryObjective\), so encoder_betas, dynamics_lr would",
+            {"objective_lr": 1e-4, "encoder_betas": (0.9, 0.99)},
+            r"EncoderSAC trains no auxiliary objective \(NoAuxiliaryObjective\), so encoder_betas, objective_lr would",
         ),
         (EncoderSAC, {"objective": "reconstruction"}, "EncoderSAC trains NoAuxiliaryObjective.*remove objective"),
     ],

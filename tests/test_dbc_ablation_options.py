@@ -33,9 +33,10 @@ def warm_model(**overrides) -> DBCSAC:
 @pytest.mark.parametrize(
     ("overrides", "match"),
     [
-        ({"bisim_discount": 1.0}, r"bisim_discount must be a number in \[0, 1\) \(or None: gamma\), got 1.0"),
-        ({"bisim_discount": -0.1}, "bisim_discount must be a number in"),
-        ({"bisim_discount": "0.5"}, "bisim_discount must be a number"),
+        # Checked once, by the objective, whose discount it is (gamma when left out).
+        ({"bisim_discount": 1.0}, r"discount must be a number in \[0, 1\) \(DBCSAC's bisim_discount, or gamma\), got 1.0"),
+        ({"bisim_discount": -0.1}, r"discount must be a number in \[0, 1\) \(DBCSAC's bisim_discount"),
+        ({"bisim_discount": "0.5"}, "discount must be a number"),
         ({"detach_dynamics": "yes"}, "detach_dynamics must be True or False, got 'yes'"),
         ({"inverse_dynamics_coef": -1.0}, r"inverse_dynamics_coef must be a number >= 0 \(0: off\), got -1.0"),
         ({"augmentation": "crop"}, "Unknown augmentation 'crop'; accepted: shift"),

@@ -67,9 +67,9 @@ def test_critic_step_trains_the_encoder_not_the_actor(model):
     with th.no_grad():
         target_next_z = model.policy.target_encoder(model.policy.preprocess(data.next_observations))
         next_h = model.policy.encoder.trunk(model.policy.preprocess(data.next_observations))
-        target_q = model._soft_td_target(data, next_h, target_next_z, th.tensor(0.1), model.gamma)
+        target_q = model.policy.soft_td_target(data.rewards, data.dones, next_h, target_next_z, th.tensor(0.1), model.gamma)
     encoder, actor_head = snapshot(model.policy.encoder), snapshot(model.actor.features_extractor.head)
-    model._step(model._critic_loss(model.policy.encoder.head(h), data.actions, target_q), [model.critic.optimizer])
+    model._step(model.policy.critic_loss(model.policy.encoder.head(h), data.actions, target_q), [model.critic.optimizer])
     assert {n for n in changed(encoder, model.policy.encoder) if n.startswith("trunk.")}
     assert {n for n in changed(encoder, model.policy.encoder) if n.startswith("head.")}
     assert not changed(actor_head, model.actor.features_extractor.head)

@@ -128,14 +128,14 @@ def test_optimizer_groups_get_their_own_settings():
             actor_lr=1e-4,
             critic_lr=2e-4,
             encoder_lr=3e-4,
-            dynamics_lr=4e-4,
+            objective_lr=4e-4,
             ent_coef_lr=5e-5,
             actor_betas=(0.8, 0.99),
             critic_betas=(0.7, 0.99),
             encoder_betas=(0.6, 0.99),
-            dynamics_betas=(0.5, 0.99),
+            objective_betas=(0.5, 0.99),
             ent_coef_betas=(0.4, 0.99),
-            dynamics_weight_decay=1e-5,
+            objective_weight_decay=1e-5,
         ),
     )
     policy = model.policy

@@ -103,7 +103,7 @@ def test_learning_rate_schedules_and_groups_survive_loading(tmp_path):
     def schedule(progress: float) -> float:
         return 1e-3 * progress
 
-    model = DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(learning_rate=schedule, encoder_lr=2e-4, dynamics_lr=5e-4))
+    model = DBCSAC("CnnPolicy", TinyImageEnv(), **tiny_dbc_kwargs(learning_rate=schedule, encoder_lr=2e-4, objective_lr=5e-4))
     model.learn(40)
     model.save(tmp_path / "model.zip")
     loaded = DBCSAC.load(tmp_path / "model.zip", env=TinyImageEnv())

@@ -12,8 +12,9 @@ from test_buffers import FrameStackStream
 from torch import nn
 
 from sb3_dbc import DBCSAC, DictFrameStackReplayBuffer, EncoderSAC, ReconstructionSAC, make_dmc_env
+from sb3_dbc.common.augmentation import augment_observations, image_keys
+from sb3_dbc.common.multi_input_encoder import MultiInputEncoder
 from sb3_dbc.common.precision import bf16_supported
-from sb3_dbc.common.torch_layers import MultiInputEncoder
 from sb3_dbc.objective_sac import MultiInputPolicy
 
 pytestmark = pytest.mark.usefixtures("single_thread")
@@ -171,7 +172,9 @@ def test_shift_augmentation_moves_the_images_only():
     model.learn(34)  # 2 updates through the augmented path
     data = model.replay_buffer.sample(16)
     th.manual_seed(0)
-    augmented = model._augment(data.observations)
+    augmented = augment_observations(
+        data.observations, image_keys(model.observation_space), "shift", model.augmentation_kwargs
+    )
     assert th.equal(augmented["state"], data.observations["state"])
     assert augmented["pixels"].dtype == th.uint8 and not th.equal(augmented["pixels"], data.observations["pixels"])
 

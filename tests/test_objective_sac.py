@@ -16,7 +16,6 @@ from torch import nn
 from sb3_dbc import DBCSAC, CastroBisimSAC, EncoderSAC, ObjectiveSAC, ReconstructionSAC
 from sb3_dbc.baselines import BASELINES
 from sb3_dbc.objective_sac import resolve_objective
-from sb3_dbc.objective_sac.arguments import method_option_names
 from sb3_dbc.objective_sac.optimizers import OPTIMIZER_GROUPS
 from sb3_dbc.objectives import (
     OBJECTIVES,
@@ -194,17 +193,17 @@ def _learning_rates(model) -> dict[str, float]:
 def test_a_replaced_lr_schedule_drives_the_networks_without_a_learning_rate_of_their_own():
     model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(actor_lr=3e-4))
     model.learn(30)
-    assert _learning_rates(model) == {"actor": 3e-4, "critic": 1e-3, "encoder": 1e-3, "dynamics": 1e-3, "ent_coef": 1e-4}
+    assert _learning_rates(model) == {"actor": 3e-4, "critic": 1e-3, "encoder": 1e-3, "objective": 1e-3, "ent_coef": 1e-4}
     model.lr_schedule = lambda progress: 2e-5  # as with SB3's SAC, after construction
     model.learn(30)
-    assert _learning_rates(model) == {"actor": 3e-4, "critic": 2e-5, "encoder": 2e-5, "dynamics": 2e-5, "ent_coef": 1e-4}
+    assert _learning_rates(model) == {"actor": 3e-4, "critic": 2e-5, "encoder": 2e-5, "objective": 2e-5, "ent_coef": 1e-4}
 
 
 @pytest.mark.parametrize(
     ("algo", "kwargs"),
     [
-        (DBCSAC, dict(actor_lr=1e-4, critic_lr=1e-4, encoder_lr=1e-4, dynamics_lr=1e-4)),
-        (EncoderSAC, dict(actor_lr=1e-4, critic_lr=1e-4)),  # its encoder and dynamics optimizers never step
+        (DBCSAC, dict(actor_lr=1e-4, critic_lr=1e-4, encoder_lr=1e-4, objective_lr=1e-4)),
+        (EncoderSAC, dict(actor_lr=1e-4, critic_lr=1e-4)),  # its encoder and objective optimizers never step
     ],
 )
 def test_a_replaced_lr_schedule_that_would_drive_nothing_is_refused(algo, kwargs):
@@ -235,7 +234,7 @@ def extra_arguments(algo: type) -> dict:
 
 @pytest.mark.parametrize("algo", [DBCSAC, *BASELINES.values()])
 def test_a_methods_options_are_kept_as_attributes_and_reach_its_objective(algo):
-    options = method_option_names(algo)
+    options = _own_options(algo)
     defaults = {name: inspect.signature(algo.__init__).parameters[name].default for name in options}
     # An options mapping left out (None) is kept as an empty one, as it is saved with the model.
     defaults = {name: {} if name.endswith("_kwargs") and value is None else value for name, value in defaults.items()}
@@ -243,10 +242,46 @@ def test_a_methods_options_are_kept_as_attributes_and_reach_its_objective(algo):
     assert {name: getattr(model, name) for name in options} == defaults
     objective_parameters = inspect.signature(algo.objective_class.__init__).parameters
     assert set(model._objective_kwargs()) <= set(objective_parameters)
+    # Each option reaches the objective by name: a changed value shows up in _objective_kwargs (under its own name,
+    # or DBCSAC's renamed bisim_discount -> discount, bisim_reward_norm -> reward_norm).
+    renamed = {"bisim_discount": "discount", "bisim_reward_norm": "reward_norm"}
+    for name in options:
+        original = getattr(model, name)
+        setattr(model, name, marker := object())
+        assert model._objective_kwargs()[renamed.get(name, name)] is marker, name
+        setattr(model, name, original)
+
+
+@pytest.mark.parametrize("algo", [DBCSAC, *BASELINES.values()])
+def test_a_method_and_its_objective_agree_on_every_default(algo):
+    """A method states its options' defaults in its signature, its objective in its own (for ObjectiveSAC users): one
+    value each, pinned here, so the two cannot drift apart."""
+    objective = inspect.signature(algo.objective_class.__init__).parameters
+    model = algo("MlpPolicy", TinyStateEnv(), **tiny())
+    passed = model._objective_kwargs()
+    method = inspect.signature(algo.__init__).parameters
+    for name in _own_options(algo):
+        target = {"bisim_discount": "discount", "bisim_reward_norm": "reward_norm"}.get(name, name)
+        if name == "bisim_discount":
+            assert method[name].default is None and passed["discount"] == model.gamma  # None: gamma
+            continue
+        default = method[name].default
+        expected = objective[target].default
+        assert ({} if default is None and name.endswith("_kwargs") else default) == (
+            {} if expected is None and name.endswith("_kwargs") else expected
+        ), name
+
+
+def _own_options(algo: type) -> list[str]:
+    """The keyword-only arguments of a method's own ``__init__`` (if it has one): its objective's options."""
+    if "__init__" not in vars(algo):
+        return []
+    parameters = inspect.signature(algo.__init__).parameters.values()
+    return [p.name for p in parameters if p.kind is p.KEYWORD_ONLY]
 
 
 def test_the_optimizer_table_builds_saves_and_schedules_every_optimizer():
-    model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(critic_lr=2e-4, dynamics_betas=(0.5, 0.9)))
+    model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(critic_lr=2e-4, objective_betas=(0.5, 0.9)))
     assert list(model._optimizers()) == [group.name for group in OPTIMIZER_GROUPS]
     state_dicts, _ = model._get_torch_save_params()
     parameters = inspect.signature(ObjectiveSAC.__init__).parameters
@@ -287,3 +322,37 @@ def test_the_entropy_coefficient_loss_on_log_alpha_or_on_alpha(loss_on, monkeypa
     expected = -0.2 * 1.0 if loss_on == "ent_coef" else -np.log(0.2) * 1.0
     assert float(metrics["ent_coef_loss"]) == pytest.approx(expected, abs=1e-6)
     assert float(model.log_ent_coef.detach()) > before  # entropy -2 below the target -1: both forms raise alpha
+
+
+def test_the_old_dynamics_names_still_set_the_objectives_optimizer_with_a_warning():
+    with pytest.warns(DeprecationWarning, match="dynamics_lr is now objective_lr"):
+        model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(dynamics_lr=2e-4, dynamics_betas=(0.5, 0.9)))
+    assert model.objective_lr == 2e-4 and model.objective_betas == (0.5, 0.9)
+    assert tuple(model.policy.aux_optimizer.param_groups[0]["betas"]) == (0.5, 0.9)
+    assert model.policy.aux_optimizer.param_groups[0]["lr"] == pytest.approx(2e-4)
+    assert not hasattr(model, "dynamics_lr")
+    with pytest.raises(TypeError, match="got both dynamics_weight_decay= and objective_weight_decay="):
+        DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(dynamics_weight_decay=0.0, objective_weight_decay=1e-5))
+
+
+def test_a_zip_saved_under_the_old_dynamics_names_loads_with_them(tmp_path):
+    """Zips saved before 0.1.0 hold dynamics_lr, dynamics_betas and dynamics_weight_decay among their attributes."""
+    import json
+    import zipfile
+
+    model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(objective_lr=3e-4, objective_weight_decay=1e-5))
+    model.save(tmp_path / "new.zip")
+    with zipfile.ZipFile(tmp_path / "new.zip") as source, zipfile.ZipFile(tmp_path / "old.zip", "w") as target:
+        for item in source.infolist():
+            content = source.read(item.filename)
+            if item.filename == "data":
+                data = json.loads(content)
+                for new, old in (("objective_lr", "dynamics_lr"), ("objective_betas", "dynamics_betas")):
+                    data[old] = data.pop(new)
+                data["dynamics_weight_decay"] = data.pop("objective_weight_decay")
+                content = json.dumps(data).encode()
+            target.writestr(item, content)
+    loaded = DBCSAC.load(tmp_path / "old.zip")
+    assert (loaded.objective_lr, loaded.objective_weight_decay) == (3e-4, 1e-5)
+    assert not hasattr(loaded, "dynamics_lr")
+    assert loaded.policy.aux_optimizer.param_groups[0]["weight_decay"] == 1e-5

@@ -33,7 +33,7 @@ sb3_dbc/cartpole-swingup-v0: &castrobisimsac
   psi_hidden: 729
   psi_tau: 0.05
   psi_pairs: all
-  dynamics_weight_decay: 1.0e-7
+  objective_weight_decay: 1.0e-7
   policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50))"
   env_kwargs:
     image_size: 84

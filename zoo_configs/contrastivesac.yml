@@ -32,7 +32,7 @@ sb3_dbc/cartpole-swingup-v0: &contrastivesac
   contrastive_coef: 1.0
   temperature: 1.0
   contrastive_keys: target
-  dynamics_weight_decay: 1.0e-7
+  objective_weight_decay: 1.0e-7
   policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50))"
   env_kwargs:
     image_size: 84

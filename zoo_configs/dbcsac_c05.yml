@@ -37,7 +37,7 @@ sb3_dbc/cartpole-swingup-v0: &dbcsac_c05
   bisim_distance: smooth_l1_per_dim
   bisim_discount: 0.5
   transition_model: probabilistic
-  dynamics_weight_decay: 1.0e-7
+  objective_weight_decay: 1.0e-7
   policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50))"
   env_kwargs:
     image_size: 84

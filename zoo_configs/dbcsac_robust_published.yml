@@ -19,7 +19,7 @@
 #   gradient through both latents; ours is the MSE of InverseDynamicsModel, next latent detached, trained by the
 #   dynamics optimizer.
 # - bisim_distance smooth_l1_per_dim (--bisim_dist huber), bisim_coef 0.5, transition_model deterministic (their
-#   default --transition_model_type '': a mean-only model), dynamics_weight_decay 0 (--decoder_weight_lambda 0).
+#   default --transition_model_type '': a mean-only model), objective_weight_decay 0 (--decoder_weight_lambda 0).
 # - batch 512, learning rates 1e-3 (actor, critic, encoder, decoder, temperature: --*_lr), Adam beta1 0.9 everywhere
 #   (--actor_beta, --critic_beta, --alpha_beta), initial temperature 0.01, tau 0.005 and encoder_tau 0.005
 #   (--critic_tau, --encoder_tau), target/actor updates every 2nd step, discount 0.99, hidden 256 (--hidden_dim),
@@ -53,7 +53,7 @@ sb3_dbc/cartpole-swingup-v0: &dbcsac_robust_published
   intrinsic_reward_coef: 0.5
   inverse_dynamics_coef: 10.0
   transition_model: deterministic
-  dynamics_weight_decay: 0.0
+  objective_weight_decay: 0.0
   policy_kwargs: "dict(net_arch=[256, 256], features_extractor_kwargs=dict(features_dim=50, max_norm=50.0))"
   env_kwargs:
     image_size: 84

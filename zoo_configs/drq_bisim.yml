@@ -7,7 +7,7 @@
 # DBC's target as published asks the latent's L1 distances for max |r_i - r_j| / (1 - c): 800 at cartpole's action
 # repeat 8 with c = gamma = 0.99, where DrQ's tanh latent (50 dims in [-1, 1]) reaches 100 at most
 # (benchmarks/bisim_scale.py: about 70 times the latent's starting scale). Three variants bring it within reach
-# (sb3_dbc.experiments.sweep.METHODS drq_bisim_*, with their reasons); this file sets the first:
+# (sb3_dbc.experiments.methods.METHODS drq_bisim_*, with their reasons); this file sets the first:
 #   - bisim_discount 0.5: the fixed point is at most 2 * max |r_i - r_j| (16 here);
 #   - -params bisim_discount:None bisim_reward_norm:"'running'": reward gaps over a running reward scale, weighted
 #     by 1 - c (Ferns et al.'s metric), so the fixed point is the normalised reward range;

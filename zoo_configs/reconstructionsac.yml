@@ -12,7 +12,7 @@
 # (see zoo_configs/dbcsac.yml for the video files).
 # Decoder: Linear + four 3x3, 32-channel transposed convs (stride 1, 1, 1, 2), as in the paper's appendix; loss =
 # MSE(decoder(z), obs - 0.5) + 1e-6 * mean(||z||^2 / 2) (SAC-AE's latent penalty); the decoder's weight decay 1e-7
-# (the paper's table) is dynamics_weight_decay, the decoder being trained by the "dynamics" optimizer.
+# (the paper's table) is objective_weight_decay, the decoder being trained by the objective's optimizer.
 
 sb3_dbc/cartpole-swingup-v0: &reconstructionsac
   n_timesteps: 500000
@@ -32,7 +32,7 @@ sb3_dbc/cartpole-swingup-v0: &reconstructionsac
   actor_update_freq: 2
   reconstruction_coef: 1.0
   latent_l2_coef: 1.0e-6
-  dynamics_weight_decay: 1.0e-7
+  objective_weight_decay: 1.0e-7
   policy_kwargs: "dict(net_arch=[1024, 1024], features_extractor_kwargs=dict(features_dim=50))"
   env_kwargs:
     image_size: 84

@@ -101,18 +101,18 @@ RENAMED_ARGUMENTS = {
 }
 
 
-def take_renamed_arguments(algo_class: type, unknown: dict[str, Any], **given: Any) -> dict[str, Any]:
+def take_renamed_arguments(algo_class: type, base_init: Any, unknown: dict[str, Any], **given: Any) -> dict[str, Any]:
     """The values of the renamed arguments: ``given`` (new name -> the value passed under it), with any old name
-    popped out of ``unknown`` in its place (warning once per call).
+    popped out of ``unknown`` in its place (with a ``DeprecationWarning``).
 
+    :param base_init: ``ObjectiveSAC.__init__``, whose defaults tell which new names were given
     :raises TypeError: both the old and the new name were passed
     """
     values = dict(given)
     for old, new in RENAMED_ARGUMENTS.items():
         if old not in unknown:
             continue
-        default = inspect.signature(algo_class.__init__).parameters[new].default
-        if given[new] != default:
+        if given[new] != inspect.signature(base_init).parameters[new].default:
             raise TypeError(f"{algo_class.__name__} got both {old}= and {new}= (the new name of {old}): pass {new} only")
         warnings.warn(f"{old} is now {new} (it sets the objective's optimizer): use {new}", DeprecationWarning, stacklevel=3)
         values[new] = unknown.pop(old)

@@ -1,12 +1,9 @@
-"""ObjectiveSAC: SAC with one encoder shared by actor and critic, trained by the TD loss and an auxiliary objective.
+"""ObjectiveSAC: SAC with one encoder shared by actor and critic, trained by the TD loss and an auxiliary objective;
+the scaffold of every method here (:class:`~sb3_dbc.DBCSAC`, :mod:`sb3_dbc.baselines`) and a method of its own.
 
-The scaffold every method of this package is built on (:class:`~sb3_dbc.DBCSAC` and the comparison methods of
-:mod:`sb3_dbc.baselines` are its subclasses, each naming its objective), and a method of its own: any
-:class:`~sb3_dbc.objectives.AuxiliaryObjective`, by name or class, with its keyword arguments.
-
-The class reads top to bottom as SB3's ``SAC`` does: its arguments, the model's construction, then ``train()`` and one
-gradient step (the batch, the critic, the objective, the actor, the targets) with the optimizers it steps. Saving and
-loading are :class:`~sb3_dbc.objective_sac.saving.SavingSAC`'s; the argument checks, :mod:`.arguments`'.
+It reads top to bottom as SB3's ``SAC`` does: the arguments, the construction, then ``train()`` and one gradient step
+(the batch, the critic, the objective, the actor, the targets). Saving and loading: :mod:`.save_load`; checks:
+:mod:`.arguments`; the losses on the policy's networks: :mod:`.policies`.
 """
 
 from collections import defaultdict
@@ -44,28 +41,21 @@ from sb3_dbc.objective_sac.policies import (
     ObjectiveSACActor,
     ObjectiveSACPolicy,
 )
-from sb3_dbc.objective_sac.saving import SavingSAC
+from sb3_dbc.objective_sac.save_load import SavingSAC
 from sb3_dbc.objectives import AuxiliaryObjective, LatentBatch
 
 
 class ObjectiveSAC(SavingSAC):
     """SAC on a shared encoder with an auxiliary representation objective (DBC's agent, any objective).
 
-    One gradient step (:meth:`_gradient_step`): the critic's TD loss trains the Q heads and the encoder; the
-    objective's loss on a :class:`~sb3_dbc.objectives.LatentBatch` trains the encoder and the objective's networks;
-    every ``actor_update_freq`` updates the actor and entropy coefficient train on detached conv features; every
-    ``target_update_interval`` updates the targets follow. ``update_order="sequential"`` evaluates each loss where the
-    DBC authors' code does; ``"fused"`` encodes the observations once (``docs/guides/dbcsac.md``).
+    One gradient step (:meth:`_gradient_step`): the critic's TD loss trains the Q heads and the encoder, the
+    objective's loss (on a :class:`~sb3_dbc.objectives.LatentBatch`) the encoder and the objective's networks, then
+    the actor and entropy coefficient (on detached conv features) and the targets follow on their schedules. A method
+    (a subclass) names its objective in :attr:`objective_class` and passes its options by name in
+    :meth:`_objective_kwargs`. The arguments: SB3 :class:`~stable_baselines3.SAC`'s, in its order and with its meaning
+    (some defaults are the DBC authors'), then this package's, keyword-only.
 
-    The objective: ``objective`` (a name of :data:`~sb3_dbc.objectives.OBJECTIVES`, ``"module:Class"`` or a class)
-    with ``objective_kwargs`` (``discount`` defaults to ``gamma``). A method (a subclass) names its objective in
-    :attr:`objective_class` and passes its own options by name in :meth:`_objective_kwargs`.
-
-    The arguments: SB3 :class:`~stable_baselines3.SAC`'s, in its order and with its meaning (some defaults are the DBC
-    authors'), then this package's, keyword-only.
-
-    :param policy: ``"CnnPolicy"`` (pixels, :class:`~sb3_dbc.PixelEncoder`), ``"MlpPolicy"`` (state vectors),
-        ``"MultiInputPolicy"`` (Dict observations: images and vectors), or a class
+    :param policy: ``"CnnPolicy"`` (pixels), ``"MlpPolicy"`` (vectors), ``"MultiInputPolicy"`` (Dicts), or a class
     :param env: the environment (Box or Dict-of-Box observations, Box actions)
     :param learning_rate: learning rate of every network without its own (float or schedule)
     :param buffer_size: replay capacity
@@ -76,8 +66,7 @@ class ObjectiveSAC(SavingSAC):
     :param train_freq: update every ``train_freq`` steps (or ``(n, "episode")``)
     :param gradient_steps: gradient steps per rollout (-1: as many as environment steps)
     :param action_noise: action noise
-    :param replay_buffer_class: replay buffer class; ``None``: ``FrameStackReplayBuffer`` (each frame stored once)
-        for :func:`sb3_dbc.make_dmc_env`'s frame stacks, else SB3's choice
+    :param replay_buffer_class: ``None``: ``FrameStackReplayBuffer`` for ``make_dmc_env``'s frames, else SB3's choice
     :param replay_buffer_kwargs: replay buffer keyword arguments
     :param optimize_memory_usage: SB3's memory-efficient replay buffer variant
     :param n_steps: n-step returns (SB3 meaning)
@@ -96,40 +85,32 @@ class ObjectiveSAC(SavingSAC):
     :param _init_setup_model: build the networks now
     :param encoder_tau: Polyak rate of the target encoder
     :param actor_update_freq: update the actor and entropy coefficient every this many gradient steps
-    :param initial_update_burst: extra gradient steps done once, in the first ``train()`` call, on top of its
-        ``gradient_steps`` (remembered across ``learn`` calls and save/load). The DBC authors do 1000 updates at their
-        first learning step: ``learning_starts=1000, initial_update_burst=999``. Default 0 (SB3's schedule)
+    :param initial_update_burst: extra gradient steps once, in the first ``train()`` call (the DBC authors' 1000 updates
+        at their first learning step: ``learning_starts=1000, initial_update_burst=999``); 0: SB3's schedule
     :param actor_lr: actor learning rate (``None``: ``learning_rate``)
     :param critic_lr: critic (Q heads + encoder, TD loss) learning rate (``None``: ``learning_rate``)
     :param encoder_lr: encoder (objective's loss) learning rate (``None``: ``learning_rate``)
-    :param objective_lr: learning rate of the objective's own networks (DBC's dynamics model and reward decoder, a
-        decoder, a predictor...; ``None``: ``learning_rate``); formerly ``dynamics_lr``
-    :param ent_coef_lr: entropy coefficient learning rate
+    :param objective_lr: learning rate of the objective's networks (``None``: ``learning_rate``; was ``dynamics_lr``)
+    :param ent_coef_lr: entropy coefficient learning rate (its own, not ``learning_rate``)
     :param actor_betas: Adam betas of the actor optimizer
     :param critic_betas: Adam betas of the critic optimizer
     :param encoder_betas: Adam betas of the encoder optimizer
     :param objective_betas: Adam betas of the objective's optimizer (formerly ``dynamics_betas``)
     :param ent_coef_betas: Adam betas of the entropy coefficient optimizer
     :param ent_coef_loss_on: what the learned entropy coefficient's loss multiplies: ``"log_ent_coef"`` (SB3's) or
-        ``"ent_coef"`` (the DBC and DrQ authors', ``alpha * (-log_prob - target_entropy)``); their gradients with
-        respect to log(alpha) differ by the factor alpha
-    :param objective_weight_decay: weight decay of the objective's optimizer (formerly ``dynamics_weight_decay``; the
-        other optimizers take ``weight_decay`` from ``policy_kwargs['optimizer_kwargs']`` if given)
+        ``"ent_coef"`` (the DBC and DrQ authors', ``alpha * (-log_prob - target_entropy)``)
+    :param objective_weight_decay: weight decay of the objective's optimizer (was ``dynamics_weight_decay``)
     :param update_order: ``"fused"`` (one conv pass per batch) or ``"sequential"`` (the DBC authors' evaluation order)
-    :param precision: ``"float32"``, ``"bf16"`` (the gradient step's convolutions and the latent heads' Linear in
-        bfloat16, the rest in float32; refused where the device has no native bfloat16) or ``"auto"`` (bf16 where
-        supported); ``predict`` and evaluation always run in float32
+    :param precision: ``"float32"``, ``"bf16"`` (the step's convolutions in bfloat16, refused where the device has no
+        native bfloat16) or ``"auto"`` (bf16 where supported); ``predict`` always runs in float32
     :param objective: the auxiliary objective (not with a subclass that names its own)
     :param objective_kwargs: its keyword arguments
     :param augmentation: an augmentation of the sampled batch's images, ``None`` (off) or a key of
-        :data:`~sb3_dbc.common.augmentation.AUGMENTATIONS` (``"shift"``: DrQ's random shift, one per sample, shared by
-        its stacked frames). Observations and next observations are shifted independently, on the raw uint8 tensors
-        (each image key of a Dict its own shifts; vector keys never); torch's RNG, so ``seed`` reproduces it
-    :param augmentation_kwargs: its options (``"shift"``: ``{"pad": 4, "target_copies": 1, "q_copies": 1}``):
-        the TD target is the mean over ``target_copies`` (DrQ's K) shifted next observations, the critic loss the sum
-        over ``q_copies`` (M) shifted observations; the objective and the actor read the first copy (DrQ as
-        published: K = M = 2, ``zoo_configs/drq.yml``)
-    :param unknown: refused (but the old ``dynamics_*`` names, taken with a warning as ``objective_*``)
+        :data:`~sb3_dbc.common.augmentation.AUGMENTATIONS` (``"shift"``: DrQ's random shift of each sample's frame
+        stack; observations and next observations independently; torch's RNG, so ``seed`` reproduces it)
+    :param augmentation_kwargs: its options (``"shift"``: ``pad`` 4; ``target_copies`` K and ``q_copies`` M, 1: the
+        TD target averages K shifted copies, the critic loss sums M; DrQ as published: K = M = 2)
+    :param unknown: refused, but for the old ``dynamics_*`` names (taken with a warning as ``objective_*``)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -201,13 +182,8 @@ class ObjectiveSAC(SavingSAC):
         augmentation_kwargs: dict[str, Any] | None = None,
         **unknown: Any,
     ):
-        renamed = take_renamed_arguments(
-            type(self),
-            unknown,
-            objective_lr=objective_lr,
-            objective_betas=objective_betas,
-            objective_weight_decay=objective_weight_decay,
-        )
+        given = dict(objective_lr=objective_lr, objective_betas=objective_betas, objective_weight_decay=objective_weight_decay)
+        renamed = take_renamed_arguments(type(self), ObjectiveSAC.__init__, unknown, **given)  # the old dynamics_* names
         if unknown:
             refuse_unknown_arguments(type(self), unknown)
         require_tensorboard(tensorboard_log)  # an extra: say so now, not with SB3's AssertionError in learn()
@@ -223,8 +199,7 @@ class ObjectiveSAC(SavingSAC):
         self.objective_betas, self.ent_coef_betas = renamed["objective_betas"], ent_coef_betas
         self.ent_coef_loss_on = ent_coef_loss_on
         self.objective_weight_decay = renamed["objective_weight_decay"]
-        self.update_order = update_order
-        self.precision = precision
+        self.update_order, self.precision = update_order, precision
         check_precision(precision, resolve_device(device))  # resolve_device warns where an asked-for CUDA is missing
         self.augmentation = augmentation
         self.augmentation_kwargs = check_augmentation(augmentation, augmentation_kwargs)
@@ -278,14 +253,10 @@ class ObjectiveSAC(SavingSAC):
         objective_kwargs = self._objective_kwargs()
         if self.objective.takes_discount:
             objective_kwargs.setdefault("discount", self.gamma)
-        # The policy builds the objective (so its state dict holds it); the user's policy_kwargs stay as given, so
-        # that is what gets saved.
+        # The policy builds the objective (so its state dict holds it); the user's policy_kwargs are what gets saved.
         user_policy_kwargs = self.policy_kwargs
-        self.policy_kwargs = {
-            **user_policy_kwargs,
-            "aux_objective_class": self.objective,
-            "aux_objective_kwargs": objective_kwargs,
-        }
+        self.policy_kwargs = {**user_policy_kwargs, "aux_objective_class": self.objective}
+        self.policy_kwargs["aux_objective_kwargs"] = objective_kwargs
         try:
             super()._setup_model()  # replay buffer, policy, aliases, entropy coefficient
         finally:
@@ -385,17 +356,14 @@ class ObjectiveSAC(SavingSAC):
 
     def _augmented_batch(self, data: ReplayBufferSamples) -> EncoderBatch:
         """The batch as the encoder reads it, with ``augmentation``'s copies (DrQ's M and K)."""
+        dtype, options = self._input_dtype or th.float32, self.augmentation_kwargs
         if self.augmentation is None:
-            return self.policy.encoder_batch(data, self._input_dtype or th.float32, self.gamma)
-        augment = partial(
-            augment_observations,
-            keys=image_keys(self.observation_space),
-            augmentation=self.augmentation,
-            options=self.augmentation_kwargs,
-        )
+            return self.policy.encoder_batch(data, dtype, self.gamma)
+        keys = image_keys(self.observation_space)
+        augment = partial(augment_observations, keys=keys, augmentation=self.augmentation, options=options)
         # .get: augmentation_kwargs without these options (as a zip may hold them) mean one copy of each.
-        q_copies, target_copies = self.augmentation_kwargs.get("q_copies", 1), self.augmentation_kwargs.get("target_copies", 1)
-        return self.policy.encoder_batch(data, self._input_dtype or th.float32, self.gamma, augment, q_copies, target_copies)
+        copies = options.get("q_copies", 1), options.get("target_copies", 1)
+        return self.policy.encoder_batch(data, dtype, self.gamma, augment, *copies)
 
     # --- 1. Encoder and entropy coefficient ---
 

@@ -17,19 +17,18 @@ from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 from torch.nn import functional as F
 
-from sb3_dbc.common.checks import check_bool, check_choice
+from sb3_dbc.common.checks import check_choice
 from sb3_dbc.common.distributions import SQUASH_LOG_DETS, ExactSquashedDiagGaussianDistribution
+from sb3_dbc.common.multi_input_encoder import MultiInputEncoder
 from sb3_dbc.common.precision import autocast
 from sb3_dbc.common.torch_layers import (
-    CONV_INITS,
     DetachedTrunkExtractor,
     MlpEncoder,
-    MultiInputEncoder,
     PixelEncoder,
     SplitFeaturesExtractor,
     orthogonal_init,
 )
-from sb3_dbc.objective_sac.observations import checked_observation
+from sb3_dbc.objective_sac.policy_checks import check_policy_arguments, checked_observation
 from sb3_dbc.objectives import AuxiliaryObjective, LatentBatch, NoAuxiliaryObjective
 
 
@@ -103,15 +102,14 @@ class ObjectiveSACPolicy(SACPolicy):
     - ``critic_target`` has its own encoder copy (the target encoder), updated by Polyak averaging.
     - ``aux_objective`` (e.g. dynamics model + reward decoder) lives here so the policy's state dict holds it.
 
-    The policy builds no optimizer: :class:`~sb3_dbc.ObjectiveSAC` builds one per group of
-    :data:`~sb3_dbc.objective_sac.optimizers.OPTIMIZER_GROUPS` (``optimizer_class`` and ``optimizer_kwargs`` are
-    read there), and keeps the encoder's and the objective's here (``encoder_optimizer``, ``aux_optimizer``).
+    The optimizers are :class:`~sb3_dbc.ObjectiveSAC`'s (one per group of its table, with ``optimizer_class`` and
+    ``optimizer_kwargs``); the encoder's and the objective's are kept here (``encoder_optimizer``, ``aux_optimizer``).
 
     :param observation_space: observation space
     :param action_space: action space (Box)
     :param lr_schedule: learning-rate schedule (SB3's signature; the optimizers are ObjectiveSAC's)
-    :param net_arch: hidden sizes of the actor and critic MLPs (a list, or ``dict(pi=[...], qf=[...])``);
-        ``[1024, 1024]`` as in the authors' run scripts
+    :param net_arch: hidden sizes of the actor and critic MLPs (a list, or ``dict(pi=[...], qf=[...])``; the authors'
+        ``[1024, 1024]`` by default)
     :param activation_fn: activation of the MLPs
     :param use_sde: use gSDE exploration
     :param log_std_init: initial log std (gSDE only)
@@ -125,19 +123,16 @@ class ObjectiveSACPolicy(SACPolicy):
     :param optimizer_class: optimizer class
     :param optimizer_kwargs: optimizer keyword arguments (other than the learning rate)
     :param n_critics: number of Q heads
-    :param share_features_extractor: only ``False`` (SB3's default, and what DBC does: see the routing above); SB3's
-        ``True`` would let the actor loss train the one extractor and keep the critic's TD loss out of it, the
-        opposite of DBC's routing, and is refused
-    :param log_std_bounds: range of the actor's log std, reached by tanh squashing: ``(-10, 2)`` in the
-        authors' code, ``(-5, 2)`` in the paper's table
+    :param share_features_extractor: only ``False`` (SB3's ``True`` inverts the routing above, and is refused)
+    :param log_std_bounds: range of the actor's log std, reached by tanh squashing (the authors' code: ``(-10, 2)``)
     :param ortho_init: initialise actor and critics as the authors do (orthogonal Linear weights, delta-orthogonal
         convs, zero biases) instead of PyTorch's defaults
     :param conv_init: the conv kernels' initialisation with ``ortho_init``: ``"delta_orthogonal"`` (the SAC-AE / DBC
         authors') or ``"orthogonal"`` (DrQ's: :func:`~sb3_dbc.common.torch_layers.orthogonal_init`)
     :param squash_log_det: the log-determinant of the actor's tanh squashing: ``"epsilon"`` (SB3's and the DBC
         authors' ``log(1 - a^2 + 1e-6)``) or ``"exact"`` (DrQ's, :mod:`sb3_dbc.common.distributions`)
-    :param aux_objective_class: the auxiliary objective (set by ObjectiveSAC from its objective arguments)
-    :param aux_objective_kwargs: its keyword arguments (set by ObjectiveSAC)
+    :param aux_objective_class: the auxiliary objective, and ``aux_objective_kwargs`` its arguments (set by ObjectiveSAC)
+    :param aux_objective_kwargs: see ``aux_objective_class``
     """
 
     default_features_extractor_class: ClassVar[type[SplitFeaturesExtractor]] = PixelEncoder
@@ -171,35 +166,17 @@ class ObjectiveSACPolicy(SACPolicy):
         aux_objective_class: type[AuxiliaryObjective] = NoAuxiliaryObjective,
         aux_objective_kwargs: dict[str, Any] | None = None,
     ):
-        if check_bool("share_features_extractor", share_features_extractor):
-            raise ValueError(
-                "share_features_extractor=True is not DBC's routing: in SB3 it lets the actor loss train the one "
-                "features extractor and keeps the critic's TD loss out of it, while DBC trains the encoder with the "
-                "critic's TD loss and the auxiliary objective and gives the actor its own head on the detached conv "
-                "trunk. That is share_features_extractor=False, the default: leave it out"
-            )
         if features_extractor_class is None:
             features_extractor_class = self.default_features_extractor_class
-        if not (isinstance(features_extractor_class, type) and issubclass(features_extractor_class, SplitFeaturesExtractor)):
-            raise TypeError(
-                "ObjectiveSACPolicy needs a features extractor split into a shared trunk and a head (a "
-                f"SplitFeaturesExtractor subclass such as PixelEncoder or MlpEncoder), got {features_extractor_class}"
-            )
-        if len(log_std_bounds) != 2 or not log_std_bounds[0] < log_std_bounds[1]:
-            raise ValueError(f"log_std_bounds must be (low, high) with low < high, got {log_std_bounds}")
+        check_policy_arguments(
+            share_features_extractor, features_extractor_class, log_std_bounds, ortho_init, conv_init, squash_log_det
+        )
         features_extractor_kwargs = dict(features_extractor_kwargs or {})
         if not normalize_images and issubclass(features_extractor_class, (PixelEncoder, MultiInputEncoder)):
             features_extractor_kwargs.setdefault("normalized_image", True)
         # Read by _build(), which SACPolicy.__init__ calls (plain attributes may precede nn.Module.__init__).
         self.log_std_bounds = (float(log_std_bounds[0]), float(log_std_bounds[1]))
-        self.ortho_init = check_bool("ortho_init", ortho_init)
-        self.conv_init = check_choice("conv_init", conv_init, CONV_INITS)
-        if not self.ortho_init and conv_init != "delta_orthogonal":
-            raise ValueError(
-                f"conv_init={conv_init!r} chooses the kernels of ortho_init=True, but ortho_init is False (PyTorch's "
-                "default initialisation): set ortho_init=True or leave conv_init out"
-            )
-        self.squash_log_det = check_choice("squash_log_det", squash_log_det, SQUASH_LOG_DETS)
+        self.ortho_init, self.conv_init, self.squash_log_det = bool(ortho_init), conv_init, squash_log_det
         self.aux_objective_class = aux_objective_class
         self.aux_objective_kwargs = dict(aux_objective_kwargs or {})
         super().__init__(
@@ -290,14 +267,8 @@ class ObjectiveSACPolicy(SACPolicy):
         episode_start: np.ndarray | None = None,
         deterministic: bool = False,
     ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
-        """SB3's ``predict``, after checking the observation (:func:`~sb3_dbc.objective_sac.observations.checked_observation`).
-
-        :param observation: one observation or a batch, as the env returns them (a dict of arrays for Dict spaces)
-        :param state: unused (no recurrent state), SB3's signature
-        :param episode_start: unused, SB3's signature
-        :param deterministic: the mean action instead of a sample
-        :return: the actions and ``None``
-        """
+        """SB3's ``predict`` (its arguments), after checking the observation, one or a batch as the env returns them
+        (:func:`.policy_checks.checked_observation`)."""
         observation = checked_observation(observation, self.observation_space, self.normalize_images)
         return super().predict(observation, state, episode_start, deterministic)
 
@@ -312,17 +283,10 @@ class ObjectiveSACPolicy(SACPolicy):
         q_copies: int = 1,
         target_copies: int = 1,
     ) -> "EncoderBatch":
-        """A sampled batch's observations as the encoder reads them: ``augment``-ed (on the raw uint8 images: integer
-        shifts are exact there), ``q_copies`` (DrQ's M) of the observations and ``target_copies`` (K) of the next
-        observations stacked so that each conv pass reads them together, then preprocessed (:meth:`preprocess`).
-
-        :param data: the replay batch
-        :param dtype: the float type of the preprocessed images
-        :param gamma: the discount where the batch has none of its own (n-step returns)
-        :param augment: draws one augmented copy of a batch of observations (``None``: one plain copy of each)
-        :param q_copies: M
-        :param target_copies: K
-        """
+        """The replay batch's observations as the encoder reads them: ``augment``-ed (one call draws one copy; on the
+        raw uint8 images, where integer shifts are exact), ``q_copies`` (DrQ's M) of the observations and
+        ``target_copies`` (K) of the next observations stacked so that each conv pass reads them together, then
+        preprocessed to ``dtype``; the discounts are ``gamma`` where the batch has none of its own (n-step returns)."""
         observations, next_observations = data.observations, data.next_observations
         if augment is not None:
             # The first copy of each is drawn first, so one copy of each draws the random shifts it always did.
@@ -340,13 +304,9 @@ class ObjectiveSACPolicy(SACPolicy):
         )
 
     def preprocess(self, obs: PyTorchObs, dtype: th.dtype = th.float32) -> PyTorchObs:
-        """SB3's preprocessing (uint8 images -> floats in [0, 1]), in the conv trunk's memory layout.
-
-        :param obs: a batch of observations, or a dict of them (Dict spaces: each image key as an image, each vector
-            key as float32)
-        :param dtype: the float type of preprocessed images (bfloat16 for a bf16 conv trunk: its input type, so the
-            batch is converted once; uint8 values are exact in bfloat16); vectors stay float32
-        """
+        """SB3's preprocessing (uint8 images -> floats in [0, 1]) of a batch (or of each key of a Dict batch), in the
+        conv trunk's memory layout; images as ``dtype`` (bfloat16 for a bf16 trunk: uint8 values are exact in it),
+        vectors as float32."""
         if isinstance(obs, dict):
             trunks = getattr(self.encoder.trunk, "image_trunks", {})
             return {
@@ -440,15 +400,9 @@ class ObjectiveSACPolicy(SACPolicy):
 
 @dataclass
 class EncoderBatch:
-    """A sampled batch's observations as the encoder reads them (:meth:`ObjectiveSACPolicy.encoder_batch`).
-
-    :param observations: ``q_copies`` copies of the observations, (M * B, ...)
-    :param next_observations: ``target_copies`` copies of the next observations, (K * B, ...)
-    :param q_copies: M
-    :param target_copies: K
-    :param batch_size: B
-    :param discounts: the batch's discounts (n-step returns) or ``gamma``
-    """
+    """A sampled batch's observations as the encoder reads them (:meth:`ObjectiveSACPolicy.encoder_batch`):
+    ``q_copies`` (M) copies of the observations (M * B, ...), ``target_copies`` (K) of the next observations
+    (K * B, ...), the batch size B, and the batch's discounts (n-step returns) or ``gamma``."""
 
     observations: PyTorchObs
     next_observations: PyTorchObs

@@ -64,8 +64,13 @@ class AuxiliaryObjective(nn.Module, ABC):
     bf16_autocast: ClassVar[bool] = False
     #: True for an objective with a ``discount`` argument: the algorithm passes its ``gamma`` unless one is given.
     takes_discount: ClassVar[bool] = False
-    #: True for an objective with target networks of its own: the algorithm calls :meth:`update_targets` with its own.
+    #: Whether the objective has target networks of its own: True for a subclass that overrides :meth:`update_targets`
+    #: (set when the class is created), so the algorithm calls it with its own target updates.
     has_targets: ClassVar[bool] = False
+
+    def __init_subclass__(cls, **kwargs: object) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.has_targets = cls.update_targets is not AuxiliaryObjective.update_targets
 
     def __init__(self, latent_dim: int, action_space: spaces.Box, observation_space: spaces.Space | None = None) -> None:
         super().__init__()
@@ -84,7 +89,6 @@ class AuxiliaryObjective(nn.Module, ABC):
         """
 
     def update_targets(self) -> None:
-        """Update the objective's own target networks (an objective that has some sets :attr:`has_targets`); the
-        algorithm calls it each time it updates its targets (every ``target_update_interval`` gradient steps, after
-        the Q-head and encoder targets). Default: nothing to update.
+        """Update the objective's own target networks; the algorithm calls it each time it updates its targets (every
+        ``target_update_interval`` gradient steps, after the Q-head and encoder targets). Default: nothing to update.
         """

@@ -74,7 +74,6 @@ class CastroBisimObjective(AuxiliaryObjective):
     min_batch_size = 2  # a pair loss
 
     takes_discount = True
-    has_targets = True
 
     def __init__(
         self,

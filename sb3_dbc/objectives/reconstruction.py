@@ -29,7 +29,7 @@ class ReconstructionObjective(AuxiliaryObjective):
     middle grey), the observation itself for state vectors. Images get a :class:`PixelDecoder`, every other
     observation shape a :class:`VectorDecoder` on the flattened observation. SAC-AE also quantises the target to
     5 bits with uniform noise; we reconstruct the 8-bit image as is. The decoder's weight decay (1e-7 in the paper's
-    table) is the weight decay of the optimizer that trains this objective (``dynamics_weight_decay``).
+    table) is the weight decay of the optimizer that trains this objective (``objective_weight_decay``).
 
     Logged: ``reconstruction_loss`` (the mean squared error) and ``latent_l2`` (``mean_i 0.5 * ||z_i||^2``).
 

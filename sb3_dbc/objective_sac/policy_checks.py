@@ -1,4 +1,5 @@
-"""What ObjectiveSAC's policy checks in an observation given to ``predict``, before SB3 preprocesses it."""
+"""What ObjectiveSAC's policy checks: its construction arguments, and an observation given to ``predict`` before SB3
+preprocesses it."""
 
 from typing import Any
 
@@ -6,9 +7,45 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.preprocessing import is_image_space
 
-from sb3_dbc.common.checks import ArgumentTypeError, check_keys
+from sb3_dbc.common.checks import ArgumentTypeError, check_bool, check_choice, check_keys
+from sb3_dbc.common.distributions import SQUASH_LOG_DETS
+from sb3_dbc.common.torch_layers import CONV_INITS, SplitFeaturesExtractor
 
-__all__ = ["checked_observation"]
+__all__ = ["check_policy_arguments", "checked_observation"]
+
+
+def check_policy_arguments(
+    share_features_extractor: Any,
+    features_extractor_class: Any,
+    log_std_bounds: Any,
+    ortho_init: Any,
+    conv_init: Any,
+    squash_log_det: Any,
+) -> None:
+    """Refuse what :class:`~sb3_dbc.objective_sac.ObjectiveSACPolicy` cannot build, naming the value and what is
+    accepted (``features_extractor_class`` after its default is filled in)."""
+    if check_bool("share_features_extractor", share_features_extractor):
+        raise ValueError(
+            "share_features_extractor=True is not DBC's routing: in SB3 it lets the actor loss train the one "
+            "features extractor and keeps the critic's TD loss out of it, while DBC trains the encoder with the "
+            "critic's TD loss and the auxiliary objective and gives the actor its own head on the detached conv "
+            "trunk. That is share_features_extractor=False, the default: leave it out"
+        )
+    if not (isinstance(features_extractor_class, type) and issubclass(features_extractor_class, SplitFeaturesExtractor)):
+        raise TypeError(
+            "ObjectiveSACPolicy needs a features extractor split into a shared trunk and a head (a "
+            f"SplitFeaturesExtractor subclass such as PixelEncoder or MlpEncoder), got {features_extractor_class}"
+        )
+    if len(log_std_bounds) != 2 or not log_std_bounds[0] < log_std_bounds[1]:
+        raise ValueError(f"log_std_bounds must be (low, high) with low < high, got {log_std_bounds}")
+    check_bool("ortho_init", ortho_init)
+    check_choice("conv_init", conv_init, CONV_INITS)
+    if not ortho_init and conv_init != "delta_orthogonal":
+        raise ValueError(
+            f"conv_init={conv_init!r} chooses the kernels of ortho_init=True, but ortho_init is False (PyTorch's "
+            "default initialisation): set ortho_init=True or leave conv_init out"
+        )
+    check_choice("squash_log_det", squash_log_det, SQUASH_LOG_DETS)
 
 
 def checked_observation(observation: Any, space: spaces.Space, normalize_images: bool, name: str = "observation") -> Any:
