@@ -4,14 +4,14 @@ bisimulation earn its place?", results in ``docs/results/bisim_vs_drq/``).
 The question: does a bisimulation loss on top of DrQ's whole recipe keep more of DrQ's return when the background is
 real natural video? Cartpole-swingup, the PlaNet protocol (action repeat 8, 3 stacked frames, evaluation of 10
 episodes with the deterministic policy every 10k environment steps on a fresh env), at the PlaNet grid's scale
-(:data:`~sb3_dbc.experiments.sweep.PLANET_MODEL_KWARGS`), float32. The natural video is real footage bundled offline
+(:data:`~sb3_dbc.experiments.methods.PLANET_MODEL_KWARGS`), float32. The natural video is real footage bundled offline
 (:data:`~sb3_dbc.envs.video.BUNDLED_CLIPS`): training backgrounds :data:`~sb3_dbc.envs.video.TRAIN_CLIPS`, held-out
 backgrounds :data:`~sb3_dbc.envs.video.HELD_OUT_CLIPS`, different whole clips, grey as in the paper.
 
 Stages (``--stage``):
 
 - ``selection``: the variants of DrQ + bisimulation (:data:`VARIANTS`, each a method of
-  :data:`sb3_dbc.experiments.sweep.METHODS` with the reason it addresses the loss's scale), trained with the training
+  :data:`sb3_dbc.experiments.methods.METHODS` with the reason it addresses the loss's scale), trained with the training
   clips, 2 seeds (:data:`SELECTION_SEEDS`, not the grid's), 50k environment steps, 64 px. They are scored on the
   training clips only: no selection run is ever evaluated on the held-out clips. :func:`choose_variant` applies the
   rule (:data:`SELECTION_RULE`) once every selection run is in, and ``selection.json`` records the runs, the rule and
@@ -41,15 +41,17 @@ from typing import Any
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
 from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
 from sb3_dbc.envs.video import HELD_OUT_CLIPS, TRAIN_CLIPS
-from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
-from sb3_dbc.experiments.sweep import (
-    METHOD_LABELS,
-    RunSpec,
+from sb3_dbc.experiments.benchmark_cli import (
+    BenchmarkGrid,
+    add_sweep_arguments,
+    collect_results,
     describe_machine,
-    planet_model_kwargs,
-    prepare_run_process,
+    publish,
     sweep_header,
+    write_summary,
 )
+from sb3_dbc.experiments.methods import METHOD_LABELS, planet_model_kwargs
+from sb3_dbc.experiments.pixel_run import RunSpec, prepare_run_process
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "bisim_vs_drq"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "bisim_vs_drq"

@@ -3,7 +3,7 @@ cartpole-swingup from pixels.
 
 Three settings of the same task: no distractor, simple distractors (ideal-gas discs, grey, in place of the sky) and
 natural video (the offline default: pans over photographs, grey, in place of the sky). Every method trains for the
-same agent-step budget on the same seeds with the CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.sweep`
+same agent-step budget on the same seeds with the CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.methods`
 (small images, action repeat 8), is evaluated every ``--eval-freq`` agent steps on an env of the same setting (learning curves)
 and, at the end, on ``--final-episodes`` episodes of a fresh env with the deterministic policy (final return).
 
@@ -31,7 +31,10 @@ from pathlib import Path
 from typing import Any
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
-from sb3_dbc.experiments.sweep import METHOD_LABELS, RunSpec, add_common_arguments, run_sweep
+from sb3_dbc.experiments.benchmark_cli import add_common_arguments
+from sb3_dbc.experiments.methods import METHOD_LABELS
+from sb3_dbc.experiments.pixel_run import RunSpec
+from sb3_dbc.experiments.pool import run_sweep
 from sb3_dbc.plotting import plot_learning_curves
 from sb3_dbc.zoo_logs import Run, aggregate_curves, load_eval_curve
 

@@ -18,7 +18,7 @@ Methods (``--methods``), same agent-step budget and seeds:
 * ``zero`` (reference, no training): always ``[throttle, steer] = [0, 0]``, i.e. keep the lane at the start speed;
 * ``random`` (reference, no training): uniform random actions.
 
-The methods of :data:`sb3_dbc.experiments.sweep.METHODS` are built by its ``make_model`` with the settings below,
+The methods of :data:`sb3_dbc.experiments.methods.METHODS` are built by its ``make_model`` with the settings below,
 and the runs go through its ``run_sweep`` (spawned workers, one torch thread each).
 
 CPU-sized configuration (the default): 48x96 images (60 m of road across the width, 1.6 px/m), batch 64,
@@ -82,14 +82,22 @@ import numpy as np
 from sb3_dbc.common.checks import check_choice, check_int
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
 from sb3_dbc.envs.distractor_registry import DISTRACTORS
-from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
-from sb3_dbc.experiments.sweep import CPU_MODEL_KWARGS, METHOD_LABELS, merge_kwargs, prepare_run_process, sweep_header
-from sb3_dbc.experiments.sweep import restore_published as restore_published  # the tests put published runs back with it
+from sb3_dbc.experiments.benchmark_cli import (
+    BenchmarkGrid,
+    add_sweep_arguments,
+    collect_results,
+    publish,
+    sweep_header,
+    write_summary,
+)
+from sb3_dbc.experiments.methods import CPU_MODEL_KWARGS, METHOD_LABELS, merge_kwargs
+from sb3_dbc.experiments.pixel_run import prepare_run_process
+from sb3_dbc.experiments.run_folders import restore_published as restore_published  # the tests put published runs back with it
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "driving"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "driving"
 
-#: Learners built by sb3_dbc.experiments.sweep.make_model (keys of its METHODS), and SB3's own SAC.
+#: Learners built by sb3_dbc.experiments.methods.make_model (keys of its METHODS), and SB3's own SAC.
 LEARNERS = ("dbcsac", "dbcsac_c05", "sac")
 REFERENCES = ("zero", "random")
 METHOD_CHOICES = (*LEARNERS, "sb3_sac", *REFERENCES)
@@ -162,7 +170,7 @@ def make_env(spec: DrivingRunSpec, seed: int) -> Any:
 
 def make_learner(spec: DrivingRunSpec, env: Any) -> Any:
     """The learner of ``spec`` (sweep's ``make_model``, or SB3's SAC with the DBC encoder for ``sb3_sac``)."""
-    from sb3_dbc.experiments.sweep import make_model
+    from sb3_dbc.experiments.methods import make_model
 
     if spec.method != "sb3_sac":
         return make_model(spec, env)

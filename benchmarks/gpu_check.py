@@ -75,7 +75,9 @@ from stable_baselines3.common.logger import configure  # noqa: E402
 from sb3_dbc import DBCSAC, EncoderSAC, __version__  # noqa: E402
 from sb3_dbc.common.checks import check_choice  # noqa: E402
 from sb3_dbc.common.precision import bf16_supported, describe_device, resolve_precision  # noqa: E402
-from sb3_dbc.experiments.sweep import DRQ_KWARGS, LoopProfile, describe_machine, merge_kwargs  # noqa: E402
+from sb3_dbc.experiments.benchmark_cli import describe_machine  # noqa: E402
+from sb3_dbc.experiments.curves import LoopProfile  # noqa: E402
+from sb3_dbc.experiments.methods import DRQ_KWARGS, merge_kwargs  # noqa: E402
 from sb3_dbc.experiments.timing import ShapesOnlyEnv, fill_buffer, run_child, time_train_steps  # noqa: E402
 
 BENCHMARKS = Path(__file__).resolve().parent
@@ -717,7 +719,7 @@ def loop_child(config_path: str) -> None:
     """One training run of the whole-loop step (``--loop-child CONFIG``): build, warm up, say ready, wait for the
     go, train for the window, write the result. The files are the protocol (the run's own prints go to its log)."""
     from sb3_dbc import make_dmc_env
-    from sb3_dbc.experiments.sweep import prepare_run_process
+    from sb3_dbc.experiments.pixel_run import prepare_run_process
 
     config = json.loads(Path(config_path).read_text())
     folder, index = Path(config["folder"]), config["index"]

@@ -2,7 +2,7 @@
 
 Each method trains on dm-control cheetah-run with natural-video backgrounds (the offline default: pans over
 photographs; training uses the first half of :data:`sb3_dbc.envs.distractors.DEFAULT_PHOTOS`), for the same
-agent-step budget and seeds (CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.sweep`). Each trained critic
+agent-step budget and seeds (CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.methods`). Each trained critic
 encoder is then scored by :func:`sb3_dbc.analysis.invariance_score` (mean L1 distance between latents of one state
 under different backgrounds / mean L1 distance between latents of different states under one background; 0 = the
 background is ignored), on 64 states of one random-action rollout (the same states for every model;
@@ -35,14 +35,10 @@ import sb3_dbc
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
 from sb3_dbc.envs import distractors
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS
-from sb3_dbc.experiments.sweep import (
-    METHOD_CLASSES,
-    METHOD_LABELS,
-    RunSpec,
-    add_common_arguments,
-    prepare_run_process,
-    run_sweep,
-)
+from sb3_dbc.experiments.benchmark_cli import add_common_arguments
+from sb3_dbc.experiments.methods import METHOD_CLASSES, METHOD_LABELS
+from sb3_dbc.experiments.pixel_run import RunSpec, prepare_run_process
+from sb3_dbc.experiments.pool import run_sweep
 
 #: Default output folder, found from this file so that the script runs from any working directory.
 OUTPUT = Path(__file__).resolve().parent / "output" / "invariance"

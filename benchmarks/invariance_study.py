@@ -1,6 +1,6 @@
 """Which bisimulation-family encoder ignores backgrounds from pixels? An ablation study on identical states.
 
-Every variant is a method of :data:`sb3_dbc.experiments.sweep.METHODS` on the shared scaffold (the DBC encoder,
+Every variant is a method of :data:`sb3_dbc.experiments.methods.METHODS` on the shared scaffold (the DBC encoder,
 actor/critic MLPs, optimisers and update schedule; CPU-scale hyperparameters of the sweep module, ``precision="bf16"``
 by default), trained for the same agent-step budget and seeds on a task and a training setting:
 
@@ -45,8 +45,16 @@ import numpy as np
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along
 from sb3_dbc.envs import distractors
-from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
-from sb3_dbc.experiments.sweep import METHOD_LABELS, METHODS, RunSpec, prepare_run_process, sweep_header
+from sb3_dbc.experiments.benchmark_cli import (
+    BenchmarkGrid,
+    add_sweep_arguments,
+    collect_results,
+    publish,
+    sweep_header,
+    write_summary,
+)
+from sb3_dbc.experiments.methods import METHOD_LABELS, METHODS
+from sb3_dbc.experiments.pixel_run import RunSpec, prepare_run_process
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "invariance_study"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "invariance_study"

@@ -29,7 +29,9 @@ from stable_baselines3 import SAC
 
 from sb3_dbc import DBCSAC, EncoderSAC, make_dmc_env
 from sb3_dbc.common.precision import bf16_supported
-from sb3_dbc.experiments.sweep import DRQ_KWARGS, LoopProfile, describe_machine, merge_kwargs
+from sb3_dbc.experiments.benchmark_cli import describe_machine
+from sb3_dbc.experiments.curves import LoopProfile
+from sb3_dbc.experiments.methods import DRQ_KWARGS, merge_kwargs
 from sb3_dbc.experiments.timing import add_allocator_argument, use_allocator
 
 ACTION_REPEAT = 8

@@ -2,7 +2,7 @@
 
 The field's common yardstick (PlaNet's tasks and action repeats, as in SAC-AE, CURL and DrQ): 84x84 RGB, 3 stacked
 frames, 100k environment steps, evaluation of 10 episodes with the deterministic policy every 10k environment steps
-and at the end, each evaluation on a fresh env with its own seed. Methods (:data:`sb3_dbc.experiments.sweep.METHODS`),
+and at the end, each evaluation on a fresh env with its own seed. Methods (:data:`sb3_dbc.experiments.methods.METHODS`),
 at full scale (batch 128, hidden 1024 x 2, latent 50, 1000 seed steps, replay 100k, ``precision="bf16"``, whose
 parity with float32 ``docs/precision.md`` shows):
 
@@ -62,15 +62,17 @@ import numpy as np
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem, mean_and_sem_along, ratio_and_sem
 from sb3_dbc.envs import distractors
 from sb3_dbc.envs.dmc import PLANET_ACTION_REPEAT
-from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, publish, write_summary
-from sb3_dbc.experiments.sweep import (
-    METHOD_LABELS,
-    RunSpec,
+from sb3_dbc.experiments.benchmark_cli import (
+    BenchmarkGrid,
+    add_sweep_arguments,
+    collect_results,
     describe_machine,
-    planet_model_kwargs,
-    prepare_run_process,
+    publish,
     sweep_header,
+    write_summary,
 )
+from sb3_dbc.experiments.methods import METHOD_LABELS, planet_model_kwargs
+from sb3_dbc.experiments.pixel_run import RunSpec, prepare_run_process
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "planet100k"
 PUBLISHED = Path(__file__).resolve().parents[1] / "docs" / "results" / "planet100k"

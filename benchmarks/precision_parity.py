@@ -10,7 +10,7 @@
    update) and ``--loss-scale planet`` at the PlaNet benchmark's hyperparameters (``benchmarks/planet100k.py``; with
    ``--image-size 84`` its observations too).
 2. **Final returns** (``--seeds``, default 3): cartpole-swingup from 32x32 pixels, no distractor, action repeat 8,
-   4000 agent steps, the CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.sweep` (the pixel setting of
+   4000 agent steps, the CPU-scale hyperparameters of :mod:`sb3_dbc.experiments.methods` (the pixel setting of
    ``benchmarks/distractor_control.py``), 10-episode deterministic evaluation. Prints each precision's mean and
    standard error, the ratio of the means and whether they are within one standard error of each other (the
    difference against the standard error of the difference, ``sqrt(se_a^2 + se_b^2)``).
@@ -35,18 +35,18 @@ import numpy as np
 
 from sb3_dbc.common.checks import check_choice, check_int
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
-from sb3_dbc.experiments.sweep import (
+from sb3_dbc.experiments.benchmark_cli import add_common_arguments
+from sb3_dbc.experiments.methods import (
     CPU_MODEL_KWARGS,
     METHOD_CLASSES,
     METHOD_KWARGS,
     METHOD_LABELS,
     PLANET_MODEL_KWARGS,
-    RunSpec,
-    add_common_arguments,
     make_model,
     merge_kwargs,
-    run_sweep,
 )
+from sb3_dbc.experiments.pixel_run import RunSpec
+from sb3_dbc.experiments.pool import run_sweep
 
 OUTPUT = Path(__file__).resolve().parent / "output" / "precision_parity"
 LOSS_KEYS = ("bisim_loss", "transition_loss", "critic_loss")
@@ -73,7 +73,7 @@ def track_losses(
     :param seed: seeds the models, the env and the perturbation.
     :param image_size: pixels per side.
     :param block: updates per row of the table.
-    :param method: a method of :mod:`sb3_dbc.experiments.sweep` (``dbcsac``, ``drq``, ...); the losses compared are
+    :param method: a method of :mod:`sb3_dbc.experiments.methods` (``dbcsac``, ``drq``, ...); the losses compared are
         those of :data:`LOSS_KEYS` it logs. A method with a first-step burst (``initial_update_burst``:
         ``dbcsac_authors``, 999 updates) makes it inside its first compared update, as in training, and that update's
         loss is the burst's mean.

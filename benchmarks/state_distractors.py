@@ -43,8 +43,15 @@ from pathlib import Path
 from typing import Any
 
 from sb3_dbc.common.stats import format_mean_sem, mean_and_sem
-from sb3_dbc.experiments.benchmark_cli import BenchmarkGrid, add_sweep_arguments, collect_results, write_summary
-from sb3_dbc.experiments.sweep import METHOD_KWARGS, METHOD_LABELS, describe_machine, prepare_run_process
+from sb3_dbc.experiments.benchmark_cli import (
+    BenchmarkGrid,
+    add_sweep_arguments,
+    collect_results,
+    describe_machine,
+    write_summary,
+)
+from sb3_dbc.experiments.methods import METHOD_KWARGS, METHOD_LABELS
+from sb3_dbc.experiments.pixel_run import prepare_run_process
 
 #: Default output folder, found from this file so that the script runs from any working directory.
 OUTPUT = Path(__file__).resolve().parent / "output" / "state_distractors"

@@ -37,7 +37,7 @@ from torch.profiler import ProfilerActivity, profile, record_function
 
 from sb3_dbc import DBCSAC
 from sb3_dbc.common.precision import autocast, bf16_supported
-from sb3_dbc.experiments.sweep import describe_machine
+from sb3_dbc.experiments.benchmark_cli import describe_machine
 from sb3_dbc.experiments.timing import ShapesOnlyEnv, add_allocator_argument, fill_buffer, run_child, use_allocator
 
 KINDS = ("convolutions forward", "convolutions backward", "matrix products", "optimizers", "casts and copies", "gather")

@@ -7,7 +7,7 @@ import pytest
 from benchmark_modules import load_benchmark
 
 from sb3_dbc.envs.video import HELD_OUT_CLIPS, TRAIN_CLIPS
-from sb3_dbc.experiments.sweep import METHOD_CLASSES, METHOD_KWARGS
+from sb3_dbc.experiments.methods import METHOD_CLASSES, METHOD_KWARGS
 
 study = load_benchmark("bisim_vs_drq")
 

@@ -523,7 +523,7 @@ def fail_the_first_analysis(model, spec) -> dict:
 
 
 def test_a_benchmark_run_killed_after_training_is_evaluated_without_training_again(tmp_path, capsys):
-    from sb3_dbc.experiments.sweep import RunSpec, train_run
+    from sb3_dbc.experiments.pixel_run import RunSpec, train_run
 
     env_kwargs = {"image_size": 32, "action_repeat": 8, "render_quality": "fast", "task_kwargs": {"time_limit": 2}}
     model_kwargs = {"batch_size": 8, "learning_starts": 20, "buffer_size": 100}

@@ -9,7 +9,7 @@ from dbc_fakes import FrameStackedTinyImageEnv, TinyDictEnv, TinyImageEnv, tiny
 
 from sb3_dbc import DBCSAC, EncoderSAC, ObjectiveSAC, export_policy, load_policy
 from sb3_dbc.common.precision import autocast, bf16_supported, resolve_precision
-from sb3_dbc.experiments.sweep import DRQ_KWARGS, merge_kwargs
+from sb3_dbc.experiments.methods import DRQ_KWARGS, merge_kwargs
 from sb3_dbc.objectives import OBJECTIVES
 
 #: The device under test (a module constant, so that the same tests can be pointed at another device by hand).

@@ -14,7 +14,8 @@ import pytest  # noqa: E402
 import torch as th  # noqa: E402
 from benchmark_modules import load_benchmark
 
-from sb3_dbc.experiments.sweep import load_result, run_sweep  # noqa: E402
+from sb3_dbc.experiments.pool import run_sweep  # noqa: E402
+from sb3_dbc.experiments.run_folders import load_result  # noqa: E402
 
 HAS_HIGHWAY = importlib.util.find_spec("highway_env") is not None
 needs_highway = pytest.mark.skipif(not HAS_HIGHWAY, reason='highway-env is not installed (pip install "sb3-dbc[driving]")')

@@ -4,21 +4,24 @@ import argparse
 import json
 import os
 import pickle
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pytest
 from stable_baselines3.common.buffers import ReplayBuffer
 
-from sb3_dbc.experiments import sweep, timing
-from sb3_dbc.experiments.sweep import RunSpec, load_result, run_sweep
+from sb3_dbc.experiments import benchmark_cli, methods, pool, run_folders, timing
+from sb3_dbc.experiments.pixel_run import RunSpec
+from sb3_dbc.experiments.pool import run_sweep
+from sb3_dbc.experiments.run_folders import load_result
 
 
 def fake_run(spec: RunSpec) -> dict:
     """Stands in for train_run in the sweep's worker: writes result.json at once (and a mark that it ran)."""
     folder = Path(spec.folder)
     folder.mkdir(parents=True, exist_ok=True)
-    result = {"spec": json.loads(json.dumps(sweep.asdict(spec))), "final_return": float(spec.seed), "seconds": 0.0}
+    result = {"spec": json.loads(json.dumps(asdict(spec))), "final_return": float(spec.seed), "seconds": 0.0}
     (folder / "result.json").write_text(json.dumps(result))
     (folder / "ran").touch()
     return result
@@ -60,7 +63,7 @@ def test_a_stored_result_with_other_settings_is_refused(tmp_path):
     with pytest.raises(ValueError, match="written by a run with other settings"):
         load_result(longer)
     # The folder may be written another way (relative or absolute): only the settings are compared.
-    moved = RunSpec(**{**sweep.asdict(spec), "folder": str(Path(spec.folder).resolve())})
+    moved = RunSpec(**{**asdict(spec), "folder": str(Path(spec.folder).resolve())})
     assert load_result(moved)["final_return"] == 0.0
 
 
@@ -75,7 +78,7 @@ def test_run_spec_and_sweep_check_their_arguments(tmp_path):
 
 def test_common_sweep_arguments(tmp_path):
     parser = argparse.ArgumentParser()
-    sweep.add_common_arguments(parser, steps=123, output=tmp_path / "out")
+    benchmark_cli.add_common_arguments(parser, steps=123, output=tmp_path / "out")
     args = parser.parse_args([])
     assert (args.steps, args.output, args.seeds) == (123, str(tmp_path / "out"), [0, 1, 2])
     assert args.methods == ["dbcsac", "sac", "reconstruction"]
@@ -123,21 +126,21 @@ def test_a_run_stored_before_a_setting_existed_resumes_with_its_default(tmp_path
     path.write_text(json.dumps(stored))
     assert load_result(spec)["final_return"] == 0.0
     with pytest.raises(ValueError, match="written by a run with other settings"):
-        load_result(RunSpec(**{**sweep.asdict(spec), "probe_freq": 5}))
+        load_result(RunSpec(**{**asdict(spec), "probe_freq": 5}))
     with pytest.raises(ValueError, match="probe_freq must be an integer >= 0, got -1"):
-        RunSpec(**{**sweep.asdict(spec), "probe_freq": -1})
+        RunSpec(**{**asdict(spec), "probe_freq": -1})
 
 
 def test_a_run_stored_in_another_clone_resumes_with_its_probes_found_by_file_name(tmp_path):
     spec, _ = specs_in(tmp_path)
-    spec = RunSpec(**{**sweep.asdict(spec), "probes": {"held-out video": "/elsewhere/probes/task_video.npy"}})
+    spec = RunSpec(**{**asdict(spec), "probes": {"held-out video": "/elsewhere/probes/task_video.npy"}})
     fake_run(spec)
-    here = RunSpec(**{**sweep.asdict(spec), "probes": {"held-out video": str(tmp_path / "probes" / "task_video.npy")}})
+    here = RunSpec(**{**asdict(spec), "probes": {"held-out video": str(tmp_path / "probes" / "task_video.npy")}})
     assert load_result(here)["final_return"] == 0.0
-    other_file = RunSpec(**{**sweep.asdict(spec), "probes": {"held-out video": "/elsewhere/probes/task_gas.npy"}})
+    other_file = RunSpec(**{**asdict(spec), "probes": {"held-out video": "/elsewhere/probes/task_gas.npy"}})
     with pytest.raises(ValueError, match="written by a run with other settings"):
         load_result(other_file)
-    other_name = RunSpec(**{**sweep.asdict(spec), "probes": {"ideal gas": "/elsewhere/probes/task_video.npy"}})
+    other_name = RunSpec(**{**asdict(spec), "probes": {"ideal gas": "/elsewhere/probes/task_video.npy"}})
     with pytest.raises(ValueError, match="written by a run with other settings"):
         load_result(other_name)
 
@@ -145,32 +148,32 @@ def test_a_run_stored_in_another_clone_resumes_with_its_probes_found_by_file_nam
 def test_every_method_names_a_class_of_the_package():
     import sb3_dbc
 
-    for method, (class_name, label, _) in sweep.METHODS.items():
-        assert issubclass(getattr(sb3_dbc, class_name), sb3_dbc.ObjectiveSAC), method
-        assert label
+    for name, method in methods.METHODS.items():
+        assert issubclass(getattr(sb3_dbc, method.algo), sb3_dbc.ObjectiveSAC), name
+        assert method.label
 
 
 def test_method_settings_merge_into_the_scaffold_key_by_key():
-    merged = sweep.merge_kwargs(sweep.CPU_MODEL_KWARGS, sweep.METHOD_KWARGS["dbcsac_tanh"], {"precision": "bf16"})
+    merged = methods.merge_kwargs(methods.CPU_MODEL_KWARGS, methods.METHOD_KWARGS["dbcsac_tanh"], {"precision": "bf16"})
     assert merged["policy_kwargs"] == {
         "net_arch": [256, 256],
         "features_extractor_kwargs": {"features_dim": 50, "use_tanh": True},
     }
     assert merged["batch_size"] == 64 and merged["precision"] == "bf16"
-    assert "use_tanh" not in sweep.CPU_MODEL_KWARGS["policy_kwargs"]["features_extractor_kwargs"]  # copies, not edits
+    assert "use_tanh" not in methods.CPU_MODEL_KWARGS["policy_kwargs"]["features_extractor_kwargs"]  # copies, not edits
 
 
 def test_describe_machine_names_the_cpu_and_its_cores():
-    text = sweep.describe_machine()
+    text = benchmark_cli.describe_machine()
     assert f"{os.cpu_count()} cores" in text and text.split(",")[0].strip()
 
 
 def test_sweep_header_counts_runs_and_names_the_wall_time_only_when_it_trained():
     results = [{"seconds": 90.0}, {"seconds": 30.0}]
-    trained = sweep.sweep_header(results, 5, workers=2, wall_minutes=1.25)
+    trained = benchmark_cli.sweep_header(results, 5, workers=2, wall_minutes=1.25)
     assert trained.startswith("2 of 5 runs stored; 2.0 min of run time; this call's wall time 1.2 min; machine: ")
     assert trained.endswith(", 2 runs at a time.")
-    summarised = sweep.sweep_header(results, 5, workers=2, wall_minutes=None)
+    summarised = benchmark_cli.sweep_header(results, 5, workers=2, wall_minutes=None)
     assert "summarised from the stored runs" in summarised and "wall time" not in summarised
 
 
@@ -239,29 +242,30 @@ def test_a_timing_child_takes_one_allocator():
 
 def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
     folder = tmp_path / "run"
-    handle = sweep.lock_run_folder(folder)
-    with pytest.raises(sweep.RunFolderBusy, match=rf"{folder} is being trained by another process \(pid {os.getpid()} on "):
-        sweep.lock_run_folder(folder)
-    with pytest.raises(sweep.RunFolderBusy) as caught:
-        sweep.lock_run_folder(folder)
+    handle = run_folders.lock_run_folder(folder)
+    busy = rf"{folder} is being trained by another process \(pid {os.getpid()} on "
+    with pytest.raises(run_folders.RunFolderBusy, match=busy):
+        run_folders.lock_run_folder(folder)
+    with pytest.raises(run_folders.RunFolderBusy) as caught:
+        run_folders.lock_run_folder(folder)
     busy = caught.value
     assert (busy.folder, busy.holder) == (str(folder), f"pid {os.getpid()} on {os.uname().nodename}")
     assert str(pickle.loads(pickle.dumps(busy))) == str(busy)  # a worker's exception reaches its sweep
-    sweep.unlock_run_folder(handle)
-    assert not (folder / sweep.LOCK_FILE).exists()
-    sweep.unlock_run_folder(sweep.lock_run_folder(folder))  # free again
+    run_folders.unlock_run_folder(handle)
+    assert not (folder / run_folders.LOCK_FILE).exists()
+    run_folders.unlock_run_folder(run_folders.lock_run_folder(folder))  # free again
 
 
 def finish_seed_0_then_run(spec: RunSpec) -> dict:
     """Stands in for another process that finishes seed 0's run while this sweep trains seed 1."""
     if spec.seed == 1:
-        fake_run(RunSpec(**{**sweep.asdict(spec), "seed": 0, "folder": str(Path(spec.folder).parent / "dbcsac_seed0")}))
+        fake_run(RunSpec(**{**asdict(spec), "seed": 0, "folder": str(Path(spec.folder).parent / "dbcsac_seed0")}))
     return fake_run(spec)
 
 
 def test_a_sweep_leaves_a_run_another_process_trains_to_it_and_takes_the_next(tmp_path, capsys):
     first, second = specs_in(tmp_path)
-    other_process = sweep.lock_run_folder(first.folder)  # another sweep training seed 0
+    other_process = run_folders.lock_run_folder(first.folder)  # another sweep training seed 0
     try:
         results = run_sweep([first, second], workers=1, report=report, run=fake_run)
         printed = capsys.readouterr().out
@@ -276,27 +280,27 @@ def test_a_sweep_leaves_a_run_another_process_trains_to_it_and_takes_the_next(tm
         assert [result["final_return"] for result in results] == [0.0, 1.0]
         assert "[stored] seed 0: 0.0 (by another process)" in capsys.readouterr().out
     finally:
-        sweep.unlock_run_folder(other_process)
+        run_folders.unlock_run_folder(other_process)
 
 
 def test_a_run_finished_by_another_process_is_not_trained_again(tmp_path):
     first, _ = specs_in(tmp_path)
-    assert sweep.run_locked(fake_run, first)["final_return"] == 0.0
+    assert pool.run_locked(fake_run, first)["final_return"] == 0.0
     # The sweep found no result when it started; another process wrote it before this worker took the run.
-    assert sweep.run_locked(refuse_to_run, first)["final_return"] == 0.0
-    handle = sweep.lock_run_folder(first.folder)
+    assert pool.run_locked(refuse_to_run, first)["final_return"] == 0.0
+    handle = run_folders.lock_run_folder(first.folder)
     try:
-        left = sweep.run_locked(refuse_to_run, first)
-        assert left == sweep.LeftToAnotherProcess(first.folder, f"pid {os.getpid()} on {os.uname().nodename}")
+        left = pool.run_locked(refuse_to_run, first)
+        assert left == run_folders.LeftToAnotherProcess(first.folder, f"pid {os.getpid()} on {os.uname().nodename}")
     finally:
-        sweep.unlock_run_folder(handle)
+        run_folders.unlock_run_folder(handle)
 
 
 ORPHAN_SWEEP = """
 import multiprocessing, os, sys, time
 from concurrent.futures import ProcessPoolExecutor
 sys.path.insert(0, {root!r})
-from sb3_dbc.experiments.sweep import exit_with_the_sweep
+from sb3_dbc.experiments.pool import exit_with_the_sweep
 
 def long_run(pid_file):
     open(pid_file, "w").write(str(os.getpid()))

@@ -1,4 +1,4 @@
-"""benchmarks/planet100k.py and the resumable runs it is built on (sb3_dbc.experiments.sweep, checkpoint_freq)."""
+"""benchmarks/planet100k.py and the resumable runs it is built on (sb3_dbc.experiments.pixel_run, checkpoint_freq)."""
 
 import argparse
 import json
@@ -11,8 +11,11 @@ import pytest
 import yaml
 from benchmark_modules import load_benchmark
 
-from sb3_dbc.experiments import sweep
-from sb3_dbc.experiments.sweep import RunSpec, merge_kwargs, train_run
+from sb3_dbc.experiments import methods
+from sb3_dbc.experiments.curves import CurveEvaluation
+from sb3_dbc.experiments.methods import merge_kwargs
+from sb3_dbc.experiments.pixel_run import RunSpec, train_run
+from sb3_dbc.experiments.run_folders import load_result
 
 planet = load_benchmark("planet100k")
 CONFIGS = Path(__file__).resolve().parents[1] / "zoo_configs"
@@ -68,11 +71,11 @@ def test_a_killed_run_continues_from_its_checkpoint_and_keeps_its_curve(tmp_path
     assert set(result["loop_seconds"]) == {"acting", "updates_and_checkpoints", "evaluations", "final_evaluation"}
     assert not checkpoints.exists()
     stored = json.loads((tmp_path / "killed" / "result.json").read_text())
-    assert sweep.load_result(spec) == stored  # a rerun of the sweep skips it
+    assert load_result(spec) == stored  # a rerun of the sweep skips it
 
 
 def test_a_curve_point_holds_the_means_of_the_training_values_logged_since_the_previous_point(tmp_path):
-    curve = sweep.CurveEvaluation(tiny_spec(tmp_path), make_env=None)
+    curve = CurveEvaluation(tiny_spec(tmp_path), make_env=None)
     curve.record_training({"train/ent_coef": 0.1, "train/critic_loss": 4.0, "train/n_updates": 5, "rollout/ep_len": 9})
     curve.record_training({"train/ent_coef": 0.3, "train/learning_rate": 1e-3})
     curve.add(20, [1.0])
@@ -91,8 +94,8 @@ def test_checkpointed_specs_refuse_probes_and_bad_frequencies(tmp_path):
 
 def test_drq_method_has_the_values_of_zoo_configs_drq_yml():
     entry = yaml.safe_load((CONFIGS / "drq.yml").read_text())["sb3_dbc/cartpole-swingup-v0"]
-    _, _, kwargs = sweep.METHODS["drq"]
-    merged = merge_kwargs(sweep.PLANET_MODEL_KWARGS, kwargs)
+    kwargs = methods.METHODS["drq"].kwargs()
+    merged = merge_kwargs(methods.PLANET_MODEL_KWARGS, kwargs)
     keys = ("augmentation", "augmentation_kwargs", "encoder_tau", "ent_coef_lr", "batch_size", "learning_starts")
     for key in (*keys, "update_order", "ent_coef_loss_on"):
         assert merged[key] == entry[key], key
@@ -152,7 +155,7 @@ def test_several_image_sizes_make_one_grid():
 
 def test_a_method_s_own_settings_win_over_the_benchmark_scale_and_precision_names_the_folder():
     paper = planet.make_specs(_args(methods=["drq_paper"], seeds=[0], precision="float32"))[0]
-    kwargs = merge_kwargs(sweep.CPU_MODEL_KWARGS, sweep.METHOD_KWARGS["drq_paper"], paper.model_kwargs)
+    kwargs = merge_kwargs(methods.CPU_MODEL_KWARGS, methods.METHOD_KWARGS["drq_paper"], paper.model_kwargs)
     assert kwargs["batch_size"] == 512 and kwargs["precision"] == "float32"
     assert kwargs["policy_kwargs"] == {
         "net_arch": [1024, 1024],

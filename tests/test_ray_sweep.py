@@ -22,8 +22,9 @@ ray = pytest.importorskip("ray")
 from sb3_dbc.checkpoints import complete_checkpoints  # noqa: E402
 from sb3_dbc.cli import main  # noqa: E402
 from sb3_dbc.cli.sweep import load_sweep, train_zoo_run  # noqa: E402
+from sb3_dbc.experiments.pixel_run import RunSpec  # noqa: E402
+from sb3_dbc.experiments.pool import run_sweep  # noqa: E402
 from sb3_dbc.experiments.ray_backend import RayOptions, read_attempts  # noqa: E402
-from sb3_dbc.experiments.sweep import RunSpec, run_sweep  # noqa: E402
 
 SMOKE = Path(__file__).resolve().parents[1] / "zoo_configs" / "sweeps" / "smoke.yml"
 # This process's network namespace holds loopback alone (what `make test-ray` sets up with `unshare --net`).

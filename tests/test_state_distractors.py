@@ -11,7 +11,7 @@ from benchmark_modules import load_benchmark
 from sb3_dbc.analysis import record_true_states, state_invariance_score
 from sb3_dbc.envs import STATE_DISTRACTOR_KINDS, StateDistractorWrapper
 from sb3_dbc.envs.state_distractors import exogenous_matrix
-from sb3_dbc.experiments.sweep import load_result
+from sb3_dbc.experiments.run_folders import load_result
 
 
 class CountingEnv(gym.Env):

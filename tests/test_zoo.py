@@ -299,7 +299,7 @@ def test_dbcsac_config_follows_the_authors_run_scripts():
         "ent_coef_lr": 1e-4,
         "bisim_coef": 0.5,
         "transition_model": "probabilistic",
-        "dynamics_weight_decay": 1e-7,
+        "objective_weight_decay": 1e-7,
         "learning_starts": 1000,
         "buffer_size": 1_000_000,
     }
@@ -404,7 +404,7 @@ def test_config_entries_build_with_rl_zoo3_evaluation_rules(config_name, algo, e
 
 
 def test_drq_bisim_config_is_drq_yml_plus_dbcs_objective_and_the_study_variant():
-    from sb3_dbc.experiments.sweep import METHOD_KWARGS
+    from sb3_dbc.experiments.methods import METHOD_KWARGS
 
     drq, drq_bisim = load_config("drq.yml"), load_config("drq_bisim.yml")
     assert set(drq_bisim) == set(drq)

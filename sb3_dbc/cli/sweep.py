@@ -56,8 +56,9 @@ from sb3_dbc.cli.commands import (
 )
 from sb3_dbc.common.checks import close_match_hint
 from sb3_dbc.experiments.benchmark_cli import add_ray_arguments, ray_options
+from sb3_dbc.experiments.pixel_run import THREADS_VARIABLE, prepare_run_process
+from sb3_dbc.experiments.pool import run_sweep
 from sb3_dbc.experiments.ray_backend import ATTEMPTS_FILE, import_ray
-from sb3_dbc.experiments.sweep import THREADS_VARIABLE, prepare_run_process, run_sweep
 
 #: The keys of a sweep file, and of one of its methods.
 SWEEP_KEYS = ("methods", "envs", "seeds", "n_timesteps", "grid", "eval_freq", "eval_episodes")

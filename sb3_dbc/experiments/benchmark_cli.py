@@ -1,5 +1,6 @@
 """The skeleton the benchmark grids share (``benchmarks/invariance_study.py``, ``driving.py``, ``state_distractors.py``,
-``planet100k.py``): their sweep flags, where their runs come from, their summary files and ``--publish``.
+``planet100k.py``): their sweep flags, where their runs come from, their summary files (the header naming the
+machine) and ``--publish``.
 
 A script builds its specs and its own tables; this module does the rest the same way for all of them::
 
@@ -14,7 +15,7 @@ A script builds its specs and its own tables; this module does the rest the same
         publish(results, grid, PUBLISHED, files)
 
 The committed per-run JSON (``<published>/runs/<name>.json``) stays the source of truth: a fresh clone puts it back
-into the run folders before the sweep (:func:`sb3_dbc.experiments.sweep.restore_published`), and each run's settings
+into the run folders before the sweep (:func:`sb3_dbc.experiments.run_folders.restore_published`), and each run's settings
 are checked against the spec when it is loaded, so a grid run partly locally and partly on a Ray cluster merges.
 """
 
@@ -22,6 +23,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -29,8 +32,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from sb3_dbc.experiments.methods import DEFAULT_METHODS, METHOD_CLASSES
+from sb3_dbc.experiments.pixel_run import train_run
+from sb3_dbc.experiments.pool import run_sweep
 from sb3_dbc.experiments.ray_backend import RayOptions
-from sb3_dbc.experiments.sweep import load_result, restore_published, run_sweep, train_run
+from sb3_dbc.experiments.run_folders import load_result, restore_published
 
 #: The ``--ray`` value that means "a local Ray instance sized to this machine" (``--ray`` given without an address).
 LOCAL_RAY = "local"
@@ -105,7 +111,7 @@ class BenchmarkGrid:
     """
     A benchmark's runs and how they are trained, reported and published.
 
-    :param specs: the runs (:class:`~sb3_dbc.experiments.sweep.RunSpec` or the script's own frozen spec class).
+    :param specs: the runs (:class:`~sb3_dbc.experiments.pixel_run.RunSpec` or the script's own frozen spec class).
     :param report: one line about a result, printed as runs are found or finish.
     :param run: trains one spec and writes its ``result.json`` (a module-level function).
     :param published_runs: the folder of committed per-run JSON (``None``: the benchmark publishes none).
@@ -172,3 +178,52 @@ def publish(
     for path in files:
         shutil.copy(path, published / path.name)
     print(f"published to {published}")
+
+
+def describe_machine() -> str:
+    """The CPU model, its core count and the OS, for results documents ("Intel(R) Xeon(R) Processor, 2 cores, Linux
+    6.1")."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def sweep_header(results: Sequence[dict[str, Any]], n_specs: int, workers: int, wall_minutes: float | None) -> str:
+    """The first line of a sweep's summary: runs stored, their run time, this call's wall time and the machine.
+
+    :param results: the stored runs' results (each with its ``"seconds"``).
+    :param n_specs: how many runs the call asked for.
+    :param workers: runs trained at once.
+    :param wall_minutes: this call's wall time; ``None`` for a summary-only call, which trains nothing, so that a
+        republished summary does not claim the sweep took no time.
+    """
+    run_minutes = sum(result["seconds"] for result in results) / 60
+    timing = "summarised from the stored runs" if wall_minutes is None else f"this call's wall time {wall_minutes:.1f} min"
+    return (
+        f"{len(results)} of {n_specs} runs stored; {run_minutes:.1f} min of run time; {timing}; "
+        f"machine: {describe_machine()}, {workers} runs at a time."
+    )
+
+
+def add_common_arguments(parser: Any, steps: int, output: str | Path, methods: Sequence[str] = DEFAULT_METHODS) -> None:
+    """Add the arguments every sweep script takes (seeds, methods, steps, image size, workers, output, ``--quick``).
+
+    :param parser: an ``argparse.ArgumentParser``.
+    :param steps: default agent steps per run.
+    :param output: default output folder (pass one found from the script's own path, so any working directory works).
+    :param methods: default ``--methods``.
+    """
+    output = str(output)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--methods", nargs="+", default=list(methods), choices=list(METHOD_CLASSES))
+    parser.add_argument("--steps", type=int, default=steps, help=f"agent steps per run (default {steps})")
+    parser.add_argument("--image-size", type=int, default=32)
+    parser.add_argument("--workers", type=int, default=2, help="runs trained at once (one torch thread each)")
+    parser.add_argument("--output", default=output, help=f"run folders and summary (default {output}); reruns resume")
+    parser.add_argument("--quick", action="store_true", help="smoke run: one seed, a few hundred steps")

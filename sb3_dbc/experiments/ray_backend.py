@@ -205,7 +205,7 @@ def run_on_ray(
     :param options: address and resources.
     :param on_result: called once per finished run, after its files are in the driver's folder.
     :param threads_variable: the environment variable through which the run reads its torch thread count.
-    :param stored: ``stored(spec)``: the run's stored result or ``None`` (:func:`sb3_dbc.experiments.sweep.load_result`),
+    :param stored: ``stored(spec)``: the run's stored result or ``None`` (:func:`sb3_dbc.experiments.run_folders.load_result`),
         checked again in the worker before it trains, so that a finished run is never trained twice.
     :return: the runs that failed and why (an error of the run itself, or a worker that died more often than
         ``options.max_retries``); the others finished.

@@ -152,7 +152,7 @@ def time_train_steps(contenders: dict[str, Any], args: argparse.Namespace) -> di
 
 def print_timings(per_step: dict[str, list[float]], baseline_name: str, args: argparse.Namespace, model_note: str) -> None:
     """Print the machine, the shapes, and each contender's median/min ms per step and ratio to ``baseline_name``."""
-    from sb3_dbc.experiments.sweep import describe_machine
+    from sb3_dbc.experiments.benchmark_cli import describe_machine
 
     print(
         f"torch {th.__version__}, {th.get_num_threads()} threads, {describe_machine()}, "
