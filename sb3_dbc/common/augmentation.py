@@ -50,8 +50,8 @@ def shift_images(images: th.Tensor, shifts: th.Tensor, pad: int) -> th.Tensor:
     offsets = shifts.to(device=images.device, dtype=th.long) - pad
     rows = (th.arange(height, device=images.device) + offsets[:, :1]).clamp_(0, height - 1)  # (B, H)
     cols = (th.arange(width, device=images.device) + offsets[:, 1:]).clamp_(0, width - 1)  # (B, W)
-    # One gather over the flattened pixels, its index shared by the channels (an expanded view, no copy): 2.4x
-    # faster on a CPU than a gather of rows and then of columns with full-size indices.
+    # One gather over the flattened pixels, its index shared by the channels (an expanded view, no copy): faster
+    # than a gather of rows and then of columns with full-size indices (docs/step_profile.md).
     pixels = (rows[:, :, None] * width + cols[:, None, :]).reshape(batch, 1, height * width)
     flat = images.reshape(batch, channels, height * width)
     return flat.gather(2, pixels.expand(batch, channels, height * width)).reshape(batch, channels, height, width)

@@ -265,14 +265,10 @@ class MlpEncoder(SplitFeaturesExtractor):
     bisimulation loss train, the actor has its own head on the (detached) trunk output. Image observations are
     accepted (flattened, as SB3's ``MlpPolicy`` does) with a ``UserWarning`` that points to ``'CnnPolicy'``.
 
-    Both defaults come from cartpole-swingup from states (``benchmarks/learn_state.py``, 20k steps, where SB3 SAC
-    reaches about 845): the authors' code has no learned state encoder to follow, and
-
-    - without the tanh, the authors' per-coordinate bisimulation target (``bisim_distance="smooth_l1_per_dim"``)
-      adds the reward gap to every coordinate and the latent grows without bound (its L1 norm rose from 40 to 300
-      in 10k steps while the return fell; final return 73);
-    - with a hidden trunk layer, the actor reads features shaped by the critic and the bisimulation loss only, and
-      learning is slower (mean 689 over 3 seeds, against about 850 with the state as the trunk).
+    Both defaults come from cartpole-swingup from states, where the authors' code has no learned state encoder to
+    follow (``docs/results.md``, "The state encoder's defaults"): without the tanh, the authors' per-coordinate
+    bisimulation target adds the reward gap to every coordinate and the latent grows without bound; with a hidden
+    trunk layer, the actor reads features shaped by the critic and the bisimulation loss only, and learns slower.
 
     :param observation_space: a Box observation space (flattened)
     :param features_dim: latent size

@@ -108,8 +108,8 @@ def _make_optimizer(model: Any, group: OptimizerGroup) -> th.optim.Optimizer | N
     if "betas" in inspect.signature(optimizer_class).parameters:
         kwargs["betas"] = betas
     if optimizer_class in (th.optim.Adam, th.optim.AdamW) and not {"fused", "foreach"} & set(kwargs):
-        # The same Adam update in one fused kernel per tensor (about 3x faster on CPU); older torch versions support
-        # it on CUDA only and refuse it elsewhere, then the default implementation runs.
+        # The same Adam update in one fused kernel per tensor (fewer passes over the weights); older torch versions
+        # support it on CUDA only and refuse it elsewhere, then the default implementation runs.
         try:
             return optimizer_class(params, lr=lr, fused=True, **kwargs)
         except RuntimeError:
