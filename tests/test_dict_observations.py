@@ -13,8 +13,8 @@ from torch import nn
 
 from sb3_dbc import DBCSAC, DictFrameStackReplayBuffer, EncoderSAC, ReconstructionSAC, make_dmc_env
 from sb3_dbc.common.augmentation import augment_observations, image_keys
-from sb3_dbc.common.multi_input_encoder import MultiInputEncoder
 from sb3_dbc.common.precision import bf16_supported
+from sb3_dbc.common.torch_layers import MultiInputEncoder
 from sb3_dbc.objective_sac import MultiInputPolicy
 
 pytestmark = pytest.mark.usefixtures("single_thread")

@@ -11,8 +11,7 @@ from stable_baselines3 import A2C, PPO, SAC, TD3
 from torch import nn
 
 from sb3_dbc import DBCSAC, PixelEncoder
-from sb3_dbc.common.multi_input_encoder import MultiInputEncoder
-from sb3_dbc.common.torch_layers import MlpEncoder, orthogonal_init
+from sb3_dbc.common.torch_layers import MlpEncoder, MultiInputEncoder, orthogonal_init
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 

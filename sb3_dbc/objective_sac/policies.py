@@ -19,11 +19,11 @@ from torch.nn import functional as F
 
 from sb3_dbc.common.checks import check_choice
 from sb3_dbc.common.distributions import SQUASH_LOG_DETS, ExactSquashedDiagGaussianDistribution
-from sb3_dbc.common.multi_input_encoder import MultiInputEncoder
 from sb3_dbc.common.precision import autocast
 from sb3_dbc.common.torch_layers import (
     DetachedTrunkExtractor,
     MlpEncoder,
+    MultiInputEncoder,
     PixelEncoder,
     SplitFeaturesExtractor,
     orthogonal_init,

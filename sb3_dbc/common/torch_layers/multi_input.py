@@ -8,7 +8,13 @@ from stable_baselines3.common.preprocessing import is_image_space
 from torch import nn
 
 from sb3_dbc.common.checks import check_int
-from sb3_dbc.common.torch_layers import LatentHead, SplitFeaturesExtractor, _check_image_side, _ConvTrunk, check_latent_bounds
+from sb3_dbc.common.torch_layers.parts import (
+    LatentHead,
+    SplitFeaturesExtractor,
+    _check_image_side,
+    _ConvTrunk,
+    check_latent_bounds,
+)
 
 __all__ = ["MultiInputEncoder", "split_dict_keys"]
 
