@@ -46,7 +46,7 @@ from sb3_dbc.sharing import (
     exported_vec_normalize,
     read_config,
 )
-from sb3_dbc.sharing.config import manifest_bytes
+from sb3_dbc.sharing.folder_checks import manifest_bytes
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -864,7 +864,7 @@ def test_enjoy_asks_for_env_when_the_folder_names_no_id(exported, capsys):
 
 def test_every_distractor_argument_of_make_dmc_env_is_on_the_model_card():
     from sb3_dbc.envs.dmc import make_dmc_env
-    from sb3_dbc.sharing import export
+    from sb3_dbc.sharing import sections
 
     # make_dmc_env's keywords that are not about the task, the pixels or the seed; its **distractor_options are the
     # DistractorSpec fields.
@@ -872,13 +872,13 @@ def test_every_distractor_argument_of_make_dmc_env_is_on_the_model_card():
     not_distractors |= {"render_quality", "from_pixels", "task_kwargs", "environment_kwargs", "render_mode", "proprio"}
     parameters = inspect.signature(make_dmc_env).parameters
     named = {name for name, p in parameters.items() if p.kind is not inspect.Parameter.VAR_KEYWORD}
-    missing = named - not_distractors - set(export.DISTRACTOR_SETTINGS)
+    missing = named - not_distractors - set(sections.DISTRACTOR_SETTINGS)
     assert not missing, missing
     assert {"video_dir", "video_files", "video_count", "distractor_kwargs", "color_scale", "camera_dynamic"} <= set(
-        export.DISTRACTOR_SETTINGS
+        sections.DISTRACTOR_SETTINGS
     )
-    assert "video_cache_mb" not in export.DISTRACTOR_SETTINGS  # a memory budget, not a setting of the scene
-    assert len(set(export.DISTRACTOR_SETTINGS)) == len(export.DISTRACTOR_SETTINGS)
+    assert "video_cache_mb" not in sections.DISTRACTOR_SETTINGS  # a memory budget, not a setting of the scene
+    assert len(set(sections.DISTRACTOR_SETTINGS)) == len(sections.DISTRACTOR_SETTINGS)
 
 
 # ----------------------------------------------------------------------------------------------------------------

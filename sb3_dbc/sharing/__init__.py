@@ -15,8 +15,9 @@ loading one runs whatever code its author put in it. An exported folder is weigh
 - :func:`inspect_zip` lists what a zip or ``.pkl`` would import, without unpickling it.
 """
 
+from sb3_dbc.sharing.card import card_metadata, model_card
 from sb3_dbc.sharing.config import ExportError, allowed_classes
-from sb3_dbc.sharing.export import card_metadata, export_policy, export_run, model_card
+from sb3_dbc.sharing.export import export_policy, export_run
 from sb3_dbc.sharing.hub import HubError, push_to_hub
 from sb3_dbc.sharing.inspection import PickleImport, UnusualImportsError, ZipInspection, inspect_zip
 from sb3_dbc.sharing.loading import evaluate_exported, exported_vec_normalize, load_policy, model_from_exported, read_config

@@ -20,7 +20,8 @@ from typing import Any
 
 from sb3_dbc.common.checks import ArgumentTypeError, check_bool
 from sb3_dbc.common.extras import install_hint
-from sb3_dbc.sharing.config import CONFIG_FILE, MANIFEST_FILE, ExportError, manifest_files, read_config
+from sb3_dbc.sharing.config import CONFIG_FILE, MANIFEST_FILE, ExportError
+from sb3_dbc.sharing.folder_checks import manifest_files, read_config
 from sb3_dbc.version import __version__
 
 #: The address form of an exported folder on the Hub.
@@ -206,7 +207,7 @@ def local_folder(folder: str | os.PathLike) -> Path:
 
 def _check_pushable(folder: Path) -> list[str]:
     """The files to upload: every file of ``folder``, after checking them against its manifest
-    (:func:`~sb3_dbc.sharing.config.read_config`) and that the manifest lists each of them."""
+    (:func:`~sb3_dbc.sharing.folder_checks.read_config`) and that the manifest lists each of them."""
     read_config(folder)  # every listed file's size and sha256, the manifest's own, the config's format
     listed = {*manifest_files(folder), MANIFEST_FILE}
     present = sorted(path.relative_to(folder).as_posix() for path in folder.rglob("*") if not path.is_dir())

@@ -39,13 +39,13 @@ from sb3_dbc.sharing.config import (
     WEIGHTS_FILE,
     ExportError,
     allowed_classes,
-    config_class,
     shapes_text,
     space_from_json,
     unique_state,
     value_from_json,
 )
-from sb3_dbc.sharing.config import read_config as read_local_config
+from sb3_dbc.sharing.folder_checks import config_class
+from sb3_dbc.sharing.folder_checks import read_config as read_local_config
 from sb3_dbc.sharing.hub import local_folder
 
 #: An sb3-dbc method (ObjectiveSAC or a subclass); named by its SAC base: the methods import this module.
@@ -147,11 +147,11 @@ class _Exported:
 
 def read_config(folder: str | os.PathLike) -> dict[str, Any]:
     """``config.json`` of an exported folder, or of the folder at an ``hf://ORG/NAME`` address (downloaded first,
-    :func:`~sb3_dbc.sharing.hub.download`), after every check of :func:`sb3_dbc.sharing.config.read_config` (each
+    :func:`~sb3_dbc.sharing.hub.download`), after every check of :func:`sb3_dbc.sharing.folder_checks.read_config` (each
     file against the manifest, the format).
 
     :param folder: a folder written by :func:`~sb3_dbc.sharing.export_policy`, or its ``hf://`` address
-    :raises ExportError: what :func:`sb3_dbc.sharing.config.read_config` and :func:`~sb3_dbc.sharing.hub.download`
+    :raises ExportError: what :func:`sb3_dbc.sharing.folder_checks.read_config` and :func:`~sb3_dbc.sharing.hub.download`
         refuse
     """
     return read_local_config(local_folder(folder))
