@@ -1,23 +1,17 @@
-"""A replay buffer for frame-stacked pixel observations that stores each rendered frame once.
+"""SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer` for frame-stacked pixel observations, storing one
+frame per transition (see :mod:`sb3_dbc.buffers`)."""
 
-SB3's :class:`~stable_baselines3.common.buffers.ReplayBuffer` keeps ``obs`` and ``next_obs`` stacks for every
-transition: with 9x84x84 uint8 observations (3 RGB frames) that is 127 KB per transition, six copies of each
-rendered frame. :class:`FrameStackReplayBuffer` keeps one frame per transition (the newest frame of ``next_obs``)
-plus the full stack at each episode start, and rebuilds both stacks when sampling. It returns exactly what SB3's
-``ReplayBuffer`` returns for the same stored transitions, indices and random state.
-"""
-
-import numbers
 import warnings
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer, ReplayBuffer
-from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
-from stable_baselines3.common.vec_env import VecEnv, VecNormalize
+from stable_baselines3.common.buffers import BaseBuffer, ReplayBuffer
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
+from stable_baselines3.common.vec_env import VecNormalize
+
+from sb3_dbc.buffers.layout import _as_positive_int, _frame_stack_layout
 
 try:
     # Same optional memory check as SB3's ReplayBuffer.
@@ -28,92 +22,6 @@ except ImportError:  # pragma: no cover
 # The episode-start table starts with room for one start stack per this many steps (per env) and doubles when
 # episodes turn out shorter. dm-control episodes are 1000 / action_repeat = 125..500 steps, so it rarely grows.
 _INITIAL_STEPS_PER_EPISODE_START = 100
-
-
-def _as_positive_int(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
-
-
-def _frame_stack_layout(observation_space: spaces.Space, frame_stack: int | None, frame_channels: int) -> tuple[int, int]:
-    """Check that ``observation_space`` can hold a channel-first frame stack and return ``(frame_stack, frame_channels)``.
-
-    :param observation_space: the observation space the buffer will store
-    :param frame_stack: declared number of stacked frames, or ``None`` to infer it from the channel count
-    :param frame_channels: channels per frame (3 for RGB, 1 for grayscale)
-    :return: the checked ``(frame_stack, frame_channels)``
-    """
-    if not isinstance(observation_space, spaces.Box):
-        raise TypeError(
-            "FrameStackReplayBuffer needs a Box observation space of shape (frame_stack * frame_channels, height, width), "
-            f"got {observation_space!r}"
-        )
-    shape = observation_space.shape
-    if len(shape) != 3:
-        raise ValueError(
-            "FrameStackReplayBuffer needs a channel-first image observation space of shape "
-            f"(frame_stack * frame_channels, height, width), got shape {shape} in {observation_space!r}"
-        )
-    frame_channels = _as_positive_int(frame_channels, "frame_channels")
-    channels = shape[0]
-    if frame_stack is None:
-        if channels % frame_channels != 0:
-            raise ValueError(
-                f"Cannot split {channels} observation channels (shape {shape}) into frames of frame_channels={frame_channels} "
-                "channels: pass the right frame_channels (3 for RGB, 1 for grayscale)"
-            )
-        return channels // frame_channels, frame_channels
-    frame_stack = _as_positive_int(frame_stack, "frame_stack")
-    if frame_stack * frame_channels != channels:
-        raise ValueError(
-            f"frame_stack={frame_stack} x frame_channels={frame_channels} = {frame_stack * frame_channels} channels does not "
-            f"match the {channels} channels of the observation space (shape {shape})"
-        )
-    return frame_stack, frame_channels
-
-
-def frame_stack_from_env(env: gym.Env | VecEnv, key: str | None = None) -> tuple[int, int] | None:
-    """Detect a channel-concatenated frame stack from our environments (``sb3_dbc.make_dmc_env``).
-
-    Our frame-stack wrapper exposes ``num_stack`` and ``frame_channels``; this reads them through
-    ``VecEnv.has_attr/get_attr`` or ``gymnasium.Env.get_wrapper_attr`` and checks them against the observation space.
-    DBCSAC uses it to pick :class:`FrameStackReplayBuffer` by default.
-
-    :param env: a Gymnasium environment or an SB3 VecEnv
-    :param key: for Dict observations, the key that holds the frame stack (``make_dmc_env(proprio=True)``:
-        ``"pixels"``)
-    :return: ``(frame_stack, frame_channels)``, or ``None`` when the environment is not such a frame stack (a warning
-        says why when it declares the attributes but its observation space does not match them, e.g. under
-        ``VecFrameStack``)
-    """
-    if isinstance(env, VecEnv):
-        if not (env.has_attr("num_stack") and env.has_attr("frame_channels")):
-            return None
-        num_stack = env.get_attr("num_stack", indices=[0])[0]
-        frame_channels = env.get_attr("frame_channels", indices=[0])[0]
-    elif isinstance(env, gym.Env):
-        try:
-            num_stack = env.get_wrapper_attr("num_stack")
-            frame_channels = env.get_wrapper_attr("frame_channels")
-        except AttributeError:
-            return None
-    else:
-        raise TypeError(f"env must be a gymnasium.Env or a stable_baselines3 VecEnv, got {type(env).__name__}")
-    space = env.observation_space
-    if key is not None:
-        space = space[key] if isinstance(space, spaces.Dict) and key in space.spaces else None
-    try:
-        layout = _frame_stack_layout(space, num_stack, frame_channels)
-    except (TypeError, ValueError) as error:
-        # Something stacked or reshaped the observations again on top of our wrapper: the stored observation is no
-        # longer the plain frame stack, so the generic ReplayBuffer is the right choice.
-        warnings.warn(
-            f"The environment declares num_stack={num_stack!r}, frame_channels={frame_channels!r} but its observation "
-            f"space is not that frame stack ({error}); not using FrameStackReplayBuffer"
-        )
-        return None
-    return layout
 
 
 class FrameStackReplayBuffer(ReplayBuffer):
@@ -475,160 +383,3 @@ class FrameStackReplayBuffer(ReplayBuffer):
                 full[: len(saved)] = saved
                 state[name] = full
         self.__dict__.update(state)
-
-
-class DictFrameStackReplayBuffer(DictReplayBuffer):
-    """:class:`FrameStackReplayBuffer` for Dict observations: one key's frame stack stored a frame at a time (e.g.
-    ``"pixels"`` of ``make_dmc_env(proprio=True)``), every other key stored as SB3's ``DictReplayBuffer`` does.
-
-    Drop-in replacement for SB3's :class:`~stable_baselines3.common.buffers.DictReplayBuffer`: for the same ``add()``
-    calls and random state, :meth:`sample` returns identical tensors (the same draw of positions and env indices).
-    At 9x84x84 pixels plus a 17-d state, about 22 KB per transition instead of DictReplayBuffer's 127 KB.
-
-    :param buffer_size: Max number of transitions (shared between the envs, as in SB3)
-    :param observation_space: a Dict space; ``frame_key`` holds ``(frame_stack * frame_channels, height, width)``
-    :param action_space: Action space
-    :param device: PyTorch device
-    :param n_envs: Number of parallel environments
-    :param optimize_memory_usage: Must be ``False`` (as for :class:`FrameStackReplayBuffer`)
-    :param handle_timeout_termination: Handle timeout termination separately (as in SB3)
-    :param frame_key: the key of the frame stack (``None``: the only image key of the space)
-    :param frame_stack: Number of stacked frames; ``None`` infers ``channels // frame_channels``
-    :param frame_channels: Channels per frame (3 for RGB, 1 for grayscale)
-    """
-
-    def __init__(
-        self,
-        buffer_size: int,
-        observation_space: spaces.Dict,
-        action_space: spaces.Space,
-        device: th.device | str = "auto",
-        n_envs: int = 1,
-        optimize_memory_usage: bool = False,
-        handle_timeout_termination: bool = True,
-        frame_key: str | None = None,
-        frame_stack: int | None = None,
-        frame_channels: int = 3,
-    ):
-        if not isinstance(observation_space, spaces.Dict):
-            raise TypeError(f"DictFrameStackReplayBuffer needs a Dict observation space, got {observation_space!r}")
-        self.frame_key = _frame_key(observation_space, frame_key)
-        # The frame key's buffer also keeps the actions, rewards and flags, and its position is this buffer's.
-        self.frame_buffer = FrameStackReplayBuffer(
-            buffer_size,
-            observation_space[self.frame_key],
-            action_space,
-            device,
-            n_envs,
-            optimize_memory_usage,
-            handle_timeout_termination,
-            frame_stack,
-            frame_channels,
-        )
-        # DictReplayBuffer.__init__ would allocate the full obs and next_obs arrays of the frame key.
-        BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs=n_envs)
-        self.buffer_size = self.frame_buffer.buffer_size
-        self.optimize_memory_usage = False
-        self.handle_timeout_termination = handle_timeout_termination
-        self.other_keys = [key for key in observation_space.spaces if key != self.frame_key]
-        self.other_observations = {key: self._empty(key) for key in self.other_keys}
-        self.other_next_observations = {key: self._empty(key) for key in self.other_keys}
-
-    def _empty(self, key: str) -> np.ndarray:
-        shape = (self.buffer_size, self.n_envs, *self.obs_shape[key])  # type: ignore[index]
-        return np.zeros(shape, dtype=self.observation_space[key].dtype)  # type: ignore[index]
-
-    # The transition arrays live in the frame buffer (one copy).
-    actions = property(lambda self: self.frame_buffer.actions)
-    rewards = property(lambda self: self.frame_buffer.rewards)
-    dones = property(lambda self: self.frame_buffer.dones)
-    timeouts = property(lambda self: self.frame_buffer.timeouts)
-
-    @property
-    def observations(self) -> dict[str, np.ndarray]:
-        raise AttributeError(
-            f"DictFrameStackReplayBuffer stores the {self.frame_key!r} frames once and keeps no `observations` dict; "
-            "use sample() or _get_samples()"
-        )
-
-    @property
-    def next_observations(self) -> dict[str, np.ndarray]:
-        raise AttributeError(
-            f"DictFrameStackReplayBuffer stores the {self.frame_key!r} frames once and keeps no `next_observations` "
-            "dict; use sample() or _get_samples()"
-        )
-
-    @property
-    def nbytes(self) -> int:
-        """Bytes allocated by all the arrays of this buffer (the frame buffer's and the other keys')."""
-        others = sum(a.nbytes for arrays in (self.other_observations, self.other_next_observations) for a in arrays.values())
-        return self.frame_buffer.nbytes + others
-
-    @property
-    def bytes_per_transition(self) -> float:
-        """Allocated bytes divided by the capacity in transitions (``buffer_size * n_envs``)."""
-        return self.nbytes / (self.buffer_size * self.n_envs)
-
-    def reset(self) -> None:
-        """Empty the buffer (as SB3's ``reset``)."""
-        self.frame_buffer.reset()
-        BaseBuffer.reset(self)
-
-    def add(  # type: ignore[override]
-        self,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        pos = self.pos
-        # The frame buffer validates the stacks first and raises before anything is stored.
-        self.frame_buffer.add(obs[self.frame_key], next_obs[self.frame_key], action, reward, done, infos)
-        for key in self.other_keys:
-            self.other_observations[key][pos] = np.array(obs[key]).reshape(self.other_observations[key].shape[1:])
-            self.other_next_observations[key][pos] = np.array(next_obs[key]).reshape(
-                self.other_next_observations[key].shape[1:]
-            )
-        self.pos, self.full = self.frame_buffer.pos, self.frame_buffer.full
-
-    def _get_samples(  # type: ignore[override]
-        self, batch_inds: np.ndarray, env: VecNormalize | None = None
-    ) -> DictReplayBufferSamples:
-        batch_inds = np.asarray(batch_inds, dtype=np.int64)
-        # Same draw as DictReplayBuffer._get_samples, so that the same random state gives the same batch.
-        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        stacks = self.frame_buffer._rebuild_stacks(batch_inds, env_indices)
-        samples = []
-        for stack, others in zip(stacks, (self.other_observations, self.other_next_observations), strict=True):
-            values = {key: others[key][batch_inds, env_indices] for key in self.other_keys}
-            values[self.frame_key] = stack
-            ordered = {key: values[key] for key in self.observation_space.spaces}  # type: ignore[attr-defined]
-            samples.append({key: self.to_torch(value) for key, value in self._normalize_obs(ordered, env).items()})
-        done = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
-        return DictReplayBufferSamples(
-            observations=samples[0],
-            actions=self.to_torch(self.actions[batch_inds, env_indices]),
-            next_observations=samples[1],
-            dones=self.to_torch(done).reshape(-1, 1),
-            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
-        )
-
-
-def _frame_key(observation_space: spaces.Dict, frame_key: str | None) -> str:
-    """The key of the frame stack: ``frame_key`` if it is one of the space's (3-d Box) keys, else the only 3-d key."""
-    stacked = [key for key, sub in observation_space.spaces.items() if isinstance(sub, spaces.Box) and len(sub.shape) == 3]
-    if frame_key is None:
-        if len(stacked) != 1:
-            raise ValueError(
-                f"DictFrameStackReplayBuffer needs frame_key= (the key of the frame stack) when the Dict has "
-                f"{len(stacked)} image keys ({', '.join(map(repr, stacked)) or 'none'})"
-            )
-        return stacked[0]
-    if frame_key not in stacked:
-        raise ValueError(
-            f"frame_key={frame_key!r} is not an image key of the observation space; accepted: "
-            f"{', '.join(map(repr, stacked)) or 'none (no (channels, height, width) Box key)'}"
-        )
-    return frame_key
