@@ -20,7 +20,7 @@ Targets: with ``render_quality="fast"`` every distractor env is faster than plai
 (ratio < 1.0); with "default", a distractor costs at most 15% over plain (ratio <= 1.15).
 
 The colour and camera axes (scale 0.3, dynamic: the walks run every step) and the difficulty presets
-(:data:`~sb3_dbc.envs.scene_axes.DIFFICULTY_PRESETS`: "easy", "medium", "hard" set every axis) get rows
+(:data:`~sb3_dbc.envs.difficulty.DIFFICULTY_PRESETS`: "easy", "medium", "hard" set every axis) get rows
 of their own; their target is to cost close to nothing beyond the render. The "vs none" column is their
 median ratio to "none" of the same render quality; it also holds what the render of other views costs (a moved
 camera draws other geometry at another cost) and, under load, a few percent of noise. So the cost beyond the

@@ -16,6 +16,7 @@ from dm_control import suite  # noqa: E402
 
 import sb3_dbc  # noqa: E402, F401  (registers the ids)
 from sb3_dbc.cli import main  # noqa: E402
+from sb3_dbc.envs.difficulty import DIFFICULTY_ID_INFIXES  # noqa: E402
 from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, background_kinds  # noqa: E402
 from sb3_dbc.envs.registration import (  # noqa: E402
     DISTRACTOR_ID_KWARGS,
@@ -26,7 +27,6 @@ from sb3_dbc.envs.registration import (  # noqa: E402
     env_id,
     register_env_ids,
 )
-from sb3_dbc.envs.scene_axes import DIFFICULTY_ID_INFIXES  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -22,11 +22,11 @@ from sb3_dbc.analysis import (  # noqa: E402
     score_pixels,
 )
 from sb3_dbc.analysis.invariance import PHYSICS_STATE_SPEC  # noqa: E402
+from sb3_dbc.envs.difficulty import DIFFICULTY_PRESETS  # noqa: E402
 from sb3_dbc.envs.distractor_registry import background_kinds  # noqa: E402
 from sb3_dbc.envs.distractors import DEFAULT_PHOTOS, IdealGasBackground, StaticBackground  # noqa: E402
 from sb3_dbc.envs.scene_axes import (  # noqa: E402
     COLOR_STEP_STD,
-    DIFFICULTY_PRESETS,
     CameraDistraction,
     ColorDistraction,
     SceneAxesSpec,

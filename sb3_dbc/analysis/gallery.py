@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from sb3_dbc.common.checks import check_int
+from sb3_dbc.envs.difficulty import DCS_SCALES, DIFFICULTY_PRESETS
 from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS
-from sb3_dbc.envs.scene_axes import DCS_SCALES, DIFFICULTY_PRESETS
 
 
 def _preset_settings() -> dict[str, dict[str, Any]]:
@@ -53,7 +53,7 @@ def _axis_settings() -> dict[str, dict[str, Any]]:
 
 #: Rows for the three axes: the stock scene, colour and camera alone at the DCS "easy" and "hard" scales (0.1, 0.3),
 #: the DCS background alone at "easy" and "hard" (4 videos or all of them, the suite's floor alpha, one frame per
-#: episode), and every ``difficulty`` preset (:data:`~sb3_dbc.envs.scene_axes.DIFFICULTY_PRESETS`).
+#: episode), and every ``difficulty`` preset (:data:`~sb3_dbc.envs.difficulty.DIFFICULTY_PRESETS`).
 AXIS_GALLERY_SETTINGS: dict[str, dict[str, Any]] = _axis_settings()
 
 

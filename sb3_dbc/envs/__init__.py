@@ -23,7 +23,8 @@ _LAZY_EXPORTS = {
     "sb3_dbc.envs.distractors": ("DEFAULT_PHOTOS", "BackgroundSource", "IdealGasBackground", "PhotoPanBackground"),
     "sb3_dbc.envs.dmc": ("PLANET_ACTION_REPEAT", "make_dmc_env"),
     "sb3_dbc.envs.highway": ("make_highway_env",),
-    "sb3_dbc.envs.scene_axes": ("DIFFICULTY_PRESETS", "CameraDistraction", "ColorDistraction", "SceneAxesSpec"),
+    "sb3_dbc.envs.difficulty": ("DIFFICULTY_PRESETS",),
+    "sb3_dbc.envs.scene_axes": ("CameraDistraction", "ColorDistraction", "SceneAxesSpec"),
     "sb3_dbc.envs.state_distractors": ("STATE_DISTRACTOR_KINDS", "StateDistractorWrapper"),
     "sb3_dbc.envs.video": (
         "BUNDLED_CLIPS",

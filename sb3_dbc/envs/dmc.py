@@ -18,7 +18,7 @@ The background replaces the skybox (``background="sky"``) or the skybox and the 
 exactly with MuJoCo's segmentation rendering; agent pixels are never changed. The paper shows its backgrounds in
 grey (``grayscale_background=True``). With ``floor_alpha`` (the Distracting Control Suite's "ground plane alpha")
 the floor is drawn with that opacity over the background instead of being kept or replaced; ``floor_alpha="dcs"``
-takes the suite's value for the domain (:func:`~sb3_dbc.envs.scene_axes.dcs_floor_alpha`: 0 for reacher, 1 for
+takes the suite's value for the domain (:func:`~sb3_dbc.envs.difficulty.dcs_floor_alpha`: 0 for reacher, 1 for
 walker and cheetah, 0.3 otherwise). ``background_dynamic=False`` holds the background still: each episode shows one
 frame, its first (:class:`~sb3_dbc.envs.distractors.StaticBackground`).
 
@@ -26,7 +26,7 @@ Colour and camera (``color_scale``, ``camera_scale``, and their ``*_dynamic`` wa
 :mod:`sb3_dbc.envs.scene_axes`): the Distracting Control Suite's other two axes, applied to the
 MuJoCo model and camera (never to pixels), seeded, redrawn every episode, reported in
 ``info["distraction"]``. ``difficulty`` names a preset of all axes
-(:data:`~sb3_dbc.envs.scene_axes.DIFFICULTY_PRESETS`: the suite's "easy", "medium", "hard", and
+(:data:`~sb3_dbc.envs.difficulty.DIFFICULTY_PRESETS`: the suite's "easy", "medium", "hard", and
 "color_easy", "color_hard" after DMC-GB).
 """
 
@@ -52,17 +52,12 @@ from sb3_dbc.envs.arguments import (
     check_render_mode,
     check_seed,
 )
+from sb3_dbc.envs.difficulty import DIFFICULTY_PRESETS, dcs_floor_alpha, resolve_difficulty
 from sb3_dbc.envs.distractor_registry import DISTRACTOR_KINDS, DISTRACTORS, distractor_spec
 from sb3_dbc.envs.distractors import StaticBackground
 from sb3_dbc.envs.registration import ENTRY_POINT, env_id
 from sb3_dbc.envs.rendering import BACKGROUND_REGIONS, RENDER_QUALITIES, DmcCamera, check_camera_id
-from sb3_dbc.envs.scene_axes import (
-    DIFFICULTY_PRESETS,
-    SceneAxesSpec,
-    SceneDistraction,
-    dcs_floor_alpha,
-    resolve_difficulty,
-)
+from sb3_dbc.envs.scene_axes import SceneAxesSpec, SceneDistraction
 from sb3_dbc.envs.wrappers import (
     ActionRepeat,
     CameraRender,
@@ -215,7 +210,7 @@ def make_dmc_env(
         are perturbed every episode around the point it looks at, in [0, 1]; None or 0: off. Needs a
         model camera (``camera_id >= 0``).
     :param camera_dynamic: the camera pose follows a bounded velocity random walk every step.
-    :param difficulty: a preset of :data:`~sb3_dbc.envs.scene_axes.DIFFICULTY_PRESETS`: "easy",
+    :param difficulty: a preset of :data:`~sb3_dbc.envs.difficulty.DIFFICULTY_PRESETS`: "easy",
         "medium" or "hard" (the Distracting Control Suite: colour and camera at scale 0.1 / 0.2 / 0.3,
         and a video background of 4 / 8 / all videos behind the suite's ground-plane alpha
         (``floor_alpha="dcs"``), all static), "color_easy" or "color_hard" (colour only). The arguments

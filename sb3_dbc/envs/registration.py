@@ -33,8 +33,8 @@ from typing import Any
 
 import gymnasium as gym
 
+from sb3_dbc.envs.difficulty import DIFFICULTY_ID_INFIXES
 from sb3_dbc.envs.distractor_registry import background_kinds
-from sb3_dbc.envs.scene_axes import DIFFICULTY_ID_INFIXES
 
 __all__ = [
     "DISTRACTOR_ID_KWARGS",

@@ -22,23 +22,34 @@ unchanged), once per episode at reset; dynamic walks advance once per agent step
 are in ``info["distraction"]`` after every reset and step. The segmentation background mask is rendered with the
 same camera and model, so it stays exact.
 
-:data:`DIFFICULTY_PRESETS` are the suites' named settings for ``make_dmc_env(difficulty=...)``.
+The suites' named settings for ``make_dmc_env(difficulty=...)``, :data:`~sb3_dbc.envs.difficulty.DIFFICULTY_PRESETS`,
+are in :mod:`sb3_dbc.envs.difficulty`.
 """
 
 from __future__ import annotations
 
 import copy
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import TYPE_CHECKING, Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 
-from sb3_dbc.common.checks import check_bool, check_choice, check_number
+from sb3_dbc.common.checks import check_bool, check_number
 
-if TYPE_CHECKING:  # MuJoCo is imported where it is used: the env registration reads this module's presets
+# Re-exported: the presets' path before they had a module of their own.
+from sb3_dbc.envs.difficulty import (
+    DCS_DEFAULT_FLOOR_ALPHA,
+    DCS_FLOOR_ALPHAS,
+    DCS_SCALES,
+    DCS_VIDEO_COUNTS,
+    DIFFICULTY_ID_INFIXES,
+    DIFFICULTY_PRESETS,
+    dcs_floor_alpha,
+)
+
+if TYPE_CHECKING:  # MuJoCo is imported where it is used: importing this module for its figures loads none
     from dm_control.mujoco.engine import Physics
 
 __all__ = [
@@ -65,15 +76,8 @@ __all__ = [
     "keeps_upper_quadrant",
 ]
 
-# The Distracting Control Suite's figures (Stone et al. 2021), all multiplied by the difficulty scale.
-#: Difficulty scale of each DCS level.
-DCS_SCALES = {"easy": 0.1, "medium": 0.2, "hard": 0.3}
-#: Background videos of each DCS level (None: all of them).
-DCS_VIDEO_COUNTS: dict[str, int | None] = {"easy": 4, "medium": 8, "hard": None}
-#: Ground-plane alpha of the suite's video backgrounds, per domain (the floor drawn with this opacity over the
-#: video; 0: the video shows through the floor), and for every other domain.
-DCS_FLOOR_ALPHAS = {"reacher": 0.0, "walker": 1.0, "cheetah": 1.0}
-DCS_DEFAULT_FLOOR_ALPHA = 0.3
+# The Distracting Control Suite's figures (Stone et al. 2021) of the colour and camera axes, all multiplied by
+# the difficulty scale.
 #: Step std of the dynamic colour walk, per unit of scale.
 COLOR_STEP_STD = 0.03
 #: Largest vertical / horizontal angle and roll offset of the camera, radians per unit of scale.
@@ -92,12 +96,6 @@ FREE_ELEVATION_DOMAINS = ("reacher",)
 
 # Salts of the per-axis generators: each axis draws the same values whichever other axes are on.
 _AXIS_SALTS = {"color": 1, "camera": 2}
-
-
-def dcs_floor_alpha(domain: str) -> float:
-    """The Distracting Control Suite's ground-plane alpha of ``domain``: 0 for reacher, 1 for walker and cheetah,
-    0.3 otherwise (``make_dmc_env(floor_alpha="dcs")``)."""
-    return DCS_FLOOR_ALPHAS.get(domain, DCS_DEFAULT_FLOOR_ALPHA)
 
 
 def keeps_upper_quadrant(domain: str) -> bool:
@@ -367,54 +365,6 @@ class SceneAxesSpec:
 
 #: The keyword arguments of ``make_dmc_env`` that make up a :class:`SceneAxesSpec`.
 SCENE_AXIS_ARGUMENTS = tuple(f.name for f in fields(SceneAxesSpec))
-
-
-def _dcs_preset(level: str) -> dict[str, Any]:
-    scale = DCS_SCALES[level]
-    return {
-        "color_scale": scale,
-        "camera_scale": scale,
-        "distractor": "video",
-        "video_count": DCS_VIDEO_COUNTS[level],
-        "floor_alpha": "dcs",
-        "background_dynamic": False,
-    }
-
-
-#: ``make_dmc_env(difficulty=...)`` presets: name -> keyword arguments they default (explicit arguments win).
-#: "easy" / "medium" / "hard": the Distracting Control Suite's levels, all three axes (colour and camera at the
-#: level's scale; a video background limited to the level's video count, of the user's files or of the bundled
-#: photographs, behind the floor drawn with the suite's per-domain ground-plane alpha, :func:`dcs_floor_alpha`;
-#: every axis static, as the suite's default ``dynamic=False``: the background is one frame per episode; give
-#: ``color_dynamic``, ``camera_dynamic``, ``background_dynamic`` for the dynamic setting).
-#: "color_easy" / "color_hard": colour only, after
-#: DMC-GB's names; DMC-GB samples fixed colour sets (agent, floor, sky) that we do not reproduce, so these are our
-#: own settings: agent colours at scale 0.1, and agent and floor colours at scale 0.5.
-DIFFICULTY_PRESETS: dict[str, dict[str, Any]] = {
-    **{level: _dcs_preset(level) for level in DCS_SCALES},
-    "color_easy": {"color_scale": 0.1},
-    "color_hard": {"color_scale": 0.5, "color_floor": True},
-}
-
-
-#: Env id infix of each preset (``sb3_dbc/<domain>-<task>-<infix>-v0``): the DCS levels are prefixed, so that the
-#: ids say which suite they follow ("dcs_easy"); DMC-GB's names are kept as they are.
-DIFFICULTY_ID_INFIXES: dict[str, str] = {
-    **{f"dcs_{level}": level for level in DCS_SCALES},
-    "color_easy": "color_easy",
-    "color_hard": "color_hard",
-}
-
-
-def resolve_difficulty(difficulty: str | None, given: Mapping[str, Any]) -> dict[str, Any]:
-    """The preset's keyword arguments overridden by those ``given`` explicitly (the ones not None).
-
-    :param difficulty: a key of :data:`DIFFICULTY_PRESETS`, or None (no preset).
-    :param given: the explicit arguments; None means "not given".
-    :return: the merged arguments, without None values.
-    """
-    preset = {} if difficulty is None else DIFFICULTY_PRESETS[check_choice("difficulty", difficulty, DIFFICULTY_PRESETS)]
-    return {**preset, **{key: value for key, value in given.items() if value is not None}}
 
 
 class SceneDistraction(gym.Wrapper):
