@@ -7,8 +7,7 @@ threshold (twice the mmap threshold). A gradient step on 84x84 frame stacks allo
 activations (a 128 x 32 x 41 x 41 conv map is 14 MB in bfloat16), so under the defaults most steps fault those
 pages in again and the kernel zeroes each of them first. :func:`tune_cpu_allocator` fixes both thresholds (the mmap
 threshold at glibc's maximum, trimming off), so that freed blocks stay in the process and the next step reuses them.
-On a 2-core AMD EPYC that made DBCSAC's gradient step 1.05-1.29x and SB3 SAC's 1.26-1.61x faster
-(``docs/step_profile.md``); nothing computed changes.
+Nothing computed changes; the time it saves is measured in ``docs/step_profile.md``.
 
 The price is memory: the process keeps its peak heap instead of shrinking between steps (the trade PyTorch's CUDA
 caching allocator makes on GPUs). Blocks above 32 MiB are still mapped and unmapped per use. The setting is
