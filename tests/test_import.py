@@ -52,18 +52,20 @@ def test_a_bare_import_loads_no_heavy_package_and_registers_the_ids():
         import gymnasium as gym
         import sb3_dbc
         bare = heavy()
+        opencv = "cv2" in sys.modules  # only the backgrounds draw with it (SB3 imports it with its algorithms)
         gl = os.environ["MUJOCO_GL"]
         ids = sorted(name for name in gym.registry if name.startswith("sb3_dbc/"))
         from sb3_dbc import DBCSAC
         after_dbcsac = heavy()
         env = gym.make("sb3_dbc/cartpole-swingup-v0", image_size=32, render_quality="fast")
         obs, _ = env.reset(seed=0)
-        print(json.dumps({"bare": bare, "gl": gl, "ids": ids, "dbcsac": after_dbcsac, "shape": list(obs.shape),
-                          "made": heavy(), "name": DBCSAC.__name__}))
+        print(json.dumps({"bare": bare, "opencv": opencv, "gl": gl, "ids": ids, "dbcsac": after_dbcsac,
+                          "shape": list(obs.shape), "made": heavy(), "name": DBCSAC.__name__}))
         """,
         MUJOCO_GL=None,
     )
     assert found["bare"] == [] and found["dbcsac"] == [], found
+    assert not found["opencv"]
     assert found["gl"] == "egl"  # set on import where unset
     assert "sb3_dbc/cartpole-swingup-v0" in found["ids"] and "sb3_dbc/cheetah-run-video-v0" in found["ids"]
     assert "sb3_dbc/highway-v0" in found["ids"] and len(found["ids"]) > len(SUITE_TASKS)

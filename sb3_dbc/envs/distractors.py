@@ -29,10 +29,11 @@ import copy
 from collections.abc import Sequence
 from typing import Any
 
-import cv2
 import numpy as np
 
 from sb3_dbc.common.checks import check_int, check_number
+
+# OpenCV (cv2) is imported where it is used: `import sb3_dbc` reads this module's names to register the env ids.
 
 
 def _copied(value: Any) -> Any:
@@ -52,6 +53,8 @@ def to_background_frame(rgb: np.ndarray, grayscale: bool) -> np.ndarray:
     """
     if not grayscale:
         return rgb
+    import cv2
+
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY)[..., None]
 
 
@@ -165,6 +168,7 @@ class IdealGasBackground(BackgroundSource):
         self.dt = check_number("dt", dt, 0.0, low_open=True)
         self.steps_per_frame = check_int("steps_per_frame", steps_per_frame, 1)
 
+        import cv2
         from matplotlib import colormaps  # imported lazily: only this distractor needs it
 
         rgba = colormaps["viridis"](np.linspace(0.0, 1.0, self.n_discs))
@@ -197,6 +201,8 @@ class IdealGasBackground(BackgroundSource):
         return self._draw()
 
     def _draw(self) -> np.ndarray:
+        import cv2
+
         canvas = self._canvas
         canvas.fill(0)
         centres = np.round(self.positions * self._scale).astype(np.int64)
@@ -298,6 +304,8 @@ class PhotoPanBackground(BackgroundSource):
         self.zoom_range = (float(low_zoom), float(high_zoom))
         # Downscale each photograph once so that its short side is twice the frame's long side:
         # enough detail for the zooms and a cheap warp per step.
+        import cv2
+
         target = 2 * max(self.height, self.width)
         self._photos = []
         for name in self.photo_names:
@@ -340,6 +348,8 @@ class PhotoPanBackground(BackgroundSource):
         self._t = 0
 
     def _draw(self) -> np.ndarray:
+        import cv2
+
         s = self._t / max(self._length - 1, 1)
         s = s * s * (3.0 - 2.0 * s)  # smoothstep easing: the camera accelerates and slows down gently
         cx, cy, side = (1.0 - s) * self._start + s * self._end

@@ -37,7 +37,6 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from sb3_dbc.common.checks import check_int, check_number
@@ -270,6 +269,8 @@ class VideoBackground(BackgroundSource):
 
     def _decode(self, path: str) -> np.ndarray:
         """Decode up to ``max_frames`` frames of ``path`` at the target size, uint8."""
+        import cv2  # imported where it is used, as in sb3_dbc.envs.distractors
+
         frames = []
         stream = _iter_frames(path)
         try:
