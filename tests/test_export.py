@@ -1167,3 +1167,11 @@ def test_the_old_class_names_are_aliases():
     assert torch_layers.DBCMlpEncoder is torch_layers.MlpEncoder
     assert torch_layers.DBCMultiInputEncoder is torch_layers.MultiInputEncoder
     assert policies.DBCPolicy is policies.ObjectiveSACPolicy and policies.DBCActor is policies.ObjectiveSACActor
+
+
+def test_a_folder_exported_when_torch_layers_was_one_module_still_loads(exported, copy_of):
+    _, _, observations = exported
+    expected = load_policy(copy_of).predict(observations, deterministic=True)[0]
+    old_path = {"__class__": "sb3_dbc.common.torch_layers.PixelEncoder"}
+    _edit_config(copy_of, lambda config: config["policy"]["kwargs"].update(features_extractor_class=old_path))
+    np.testing.assert_array_equal(load_policy(copy_of).predict(observations, deterministic=True)[0], expected)

@@ -100,6 +100,10 @@ RENAMED_CLASSES: dict[str, type] = {
     "sb3_dbc.common.torch_layers.DBCEncoder": PixelEncoder,
     "sb3_dbc.common.torch_layers.DBCMlpEncoder": MlpEncoder,
     "sb3_dbc.common.torch_layers.DBCMultiInputEncoder": MultiInputEncoder,
+    # torch_layers became a package: the encoders' paths when it was one module.
+    "sb3_dbc.common.torch_layers.PixelEncoder": PixelEncoder,
+    "sb3_dbc.common.torch_layers.MlpEncoder": MlpEncoder,
+    "sb3_dbc.common.torch_layers.MultiInputEncoder": MultiInputEncoder,
 }
 
 
