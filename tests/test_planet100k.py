@@ -29,7 +29,8 @@ def tiny_spec(folder: Path, **overrides) -> RunSpec:
         seed=3,
         steps=160,
         folder=str(folder),
-        env_kwargs={"image_size": 32, "action_repeat": 8, "render_quality": "fast"},
+        # 2-second episodes (25 agent steps): each of the 9 evaluations of a run renders 25 frames, not 125.
+        env_kwargs={"image_size": 32, "action_repeat": 8, "render_quality": "fast", "task_kwargs": {"time_limit": 2}},
         model_kwargs={"batch_size": 8, "learning_starts": 10, "policy_kwargs": {"net_arch": [16, 16]}},
         eval_freq=20,
         eval_episodes=1,
