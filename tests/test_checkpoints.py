@@ -666,7 +666,8 @@ def test_cli_run_killed_twice_at_random_points_equals_an_uninterrupted_run(tmp_p
     from sb3_dbc import zoo
     from sb3_dbc.cli import main
 
-    total, every = 240, 20
+    # Killed at 60 and at 120 (the seeded choices below): the last run still writes three checkpoints before 200.
+    total, every = 200, 20
     config = write_config(tmp_path / "tiny.yml", {ENV_ID: {**TINY_ENTRY, "n_timesteps": total, "learning_starts": 20}})
     common = ["train", "--env", ENV_ID, "-conf", config, "--eval-freq", str(every), "--eval-episodes", "1", "--seed", "5"]
     common += ["--num-threads", "1", "--checkpoint-freq", str(every), "--save-replay-buffer"]
