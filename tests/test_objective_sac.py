@@ -325,8 +325,12 @@ def test_the_entropy_coefficient_loss_on_log_alpha_or_on_alpha(loss_on, monkeypa
 
 
 def test_the_old_dynamics_names_still_set_the_objectives_optimizer_with_a_warning():
-    with pytest.warns(DeprecationWarning, match="dynamics_lr is now objective_lr"):
+    with pytest.warns(DeprecationWarning) as warned:
         model = DBCSAC("MlpPolicy", TinyStateEnv(), **tiny(dynamics_lr=2e-4, dynamics_betas=(0.5, 0.9)))
+    assert sorted(str(w.message).split(" (")[0] for w in warned) == [
+        "dynamics_betas is now objective_betas",
+        "dynamics_lr is now objective_lr",
+    ]
     assert model.objective_lr == 2e-4 and model.objective_betas == (0.5, 0.9)
     assert tuple(model.policy.aux_optimizer.param_groups[0]["betas"]) == (0.5, 0.9)
     assert model.policy.aux_optimizer.param_groups[0]["lr"] == pytest.approx(2e-4)

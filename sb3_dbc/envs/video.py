@@ -22,7 +22,7 @@ Generalisation tests need a training and an evaluation env that see different vi
 authors used the same glob for both): :func:`split_video_files` returns two disjoint lists of
 readable files, to pass as ``video_files`` to the two envs.
 
-Frames are decoded one at a time with imageio's PyAV plugin, resized and converted to uint8 at
+Frames are decoded one at a time with PyAV, resized and converted to uint8 at
 the observation size as they arrive (never a whole float64 video in memory), and cached per file
 with a least-recently-used eviction under ``cache_mb`` megabytes.
 """
@@ -190,11 +190,14 @@ def split_video_files(
 
 
 def _iter_frames(path: str):
-    """Yield the RGB frames of a video one at a time (uint8 ``(H, W, 3)``)."""
-    import imageio.v3 as iio  # imported lazily: only video backgrounds need it
+    """Yield the RGB frames of a video one at a time (uint8 ``(H, W, 3)``), decoded by PyAV. (imageio's PyAV plugin
+    decodes the same frames but runs a full ``gc.collect()`` at every close, which in a process holding torch and
+    dm-control costs more than decoding a short clip.)"""
+    import av  # imported lazily: only video backgrounds need it
 
-    with iio.imopen(path, "r", plugin="pyav") as file:
-        yield from file.iter()
+    with av.open(path) as container:
+        for frame in container.decode(video=0):
+            yield frame.to_ndarray(format="rgb24")
 
 
 def probe_video(path: str) -> str | None:

@@ -62,7 +62,7 @@ def _frame(image: Any) -> np.ndarray:
 
 
 def _video_codec() -> str:
-    import av  # noqa: PLC0415  (PyAV: a core dependency, through imageio[pyav])
+    import av  # noqa: PLC0415  (PyAV: a core dependency)
 
     for name in VIDEO_CODECS:
         try:
