@@ -39,7 +39,6 @@ from sb3_dbc.checkpoints import (
     start_fresh_episode,
     write_checkpoint,
 )
-from sb3_dbc.objective_sac.optimizers import model_optimizers
 
 pytestmark = pytest.mark.usefixtures("single_thread")
 
@@ -77,7 +76,7 @@ def parameters(model) -> dict[str, th.Tensor]:
 def optimizer_states(model) -> list[dict]:
     """Every optimizer's state: ours from the optimizer table (a group added to it is checked too), SB3 SAC's own."""
     if isinstance(model, ObjectiveSAC):
-        return [optimizer.state_dict() for optimizer in model_optimizers(model).values()]
+        return [optimizer.state_dict() for optimizer in model._optimizers().values()]
     optimizers = [model.actor.optimizer, model.critic.optimizer, model.ent_coef_optimizer]
     return [optimizer.state_dict() for optimizer in optimizers if optimizer is not None]
 

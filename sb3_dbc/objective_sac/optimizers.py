@@ -117,12 +117,6 @@ def _make_optimizer(model: Any, group: OptimizerGroup) -> th.optim.Optimizer | N
     return optimizer_class(params, lr=lr, **kwargs)
 
 
-def model_optimizers(model: Any) -> dict[str, th.optim.Optimizer]:
-    """The model's optimizers by group name (the groups that have one)."""
-    optimizers = {group.name: recursive_getattr(model, group.attribute) for group in OPTIMIZER_GROUPS}
-    return {name: optimizer for name, optimizer in optimizers.items() if optimizer is not None}
-
-
 def saved_optimizer_states(model: Any, state_dicts: list[str]) -> list[str]:
     """SB3's list of saved state dicts (``_get_torch_save_params``) with every other optimizer of the model added."""
     attributes = [group.attribute for group in OPTIMIZER_GROUPS if recursive_getattr(model, group.attribute) is not None]
